@@ -1,0 +1,54 @@
+"""The `quadmrac` command. Bad input prints one line and exits 2."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from . import __version__
+
+
+class UsageError(ValueError):
+    """A user-facing input error: printed as one line, exit code 2."""
+
+
+def _fail(message: str) -> None:
+    click.echo(f"quadmrac: error: {message}", err=True)
+    sys.exit(2)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="quadmrac")
+def cli() -> None:
+    """Fly the paper's quadrotor with NN-MRAC, MRAC and LQR; reproduce its experiments."""
+
+
+@cli.command()
+@click.option("--json", "as_json", is_flag=True, help="Print machine-readable JSON.")
+@click.option("--model", default="paper", show_default=True, help="Plant model: paper or rigid_body.")
+def info(as_json: bool, model: str) -> None:
+    """Parameters, actuator limits, LQR gains and reference models."""
+    from .info import info_dict, info_text
+    from .params import QuadrotorParams
+
+    d = info_dict(QuadrotorParams(model=model))
+    click.echo(json.dumps(d, indent=2) if as_json else info_text(d))
+
+
+def main(argv=None) -> None:
+    try:
+        cli.main(args=argv, prog_name="quadmrac", standalone_mode=False)
+    except click.exceptions.Abort:
+        _fail("aborted")
+    except click.exceptions.ClickException as exc:
+        _fail(exc.format_message())
+    except ValueError as exc:  # our validation errors: one line, exit 2
+        _fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    except FileNotFoundError as exc:
+        _fail(f"file not found: {exc.filename}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Controllers: reference models, conversion block, LQR, MRAC, NN-MRAC, RNN-STR."""

@@ -1,0 +1,56 @@
+"""`quadmrac info`: the parameters and the numbers derived from them."""
+
+from __future__ import annotations
+
+from .control import lqr
+from .control.reference import ATTITUDE_MODEL, POSITION_MODEL, ReferenceModel
+from .params import QuadrotorParams
+
+
+def _model(m: ReferenceModel, equation: str) -> dict:
+    return {
+        "equation": equation,
+        "denominator": list(m.denominator()),
+        "numerator": m.wn**2,
+        "wn": m.wn,
+        "zeta": m.zeta,
+        "overshoot": m.overshoot(),
+        "settling_time_2pct_s": m.settling_time(0.02),
+    }
+
+
+def info_dict(params: QuadrotorParams | None = None) -> dict:
+    params = params or QuadrotorParams()
+    return {
+        "params": params.to_dict(),
+        "w_max_rad_s": params.w_max,
+        "max_control": params.max_control.tolist(),
+        "hover_rotor_speed": params.hover_rotor_speed,
+        "lqr_position_gain": lqr.position_gain(params).tolist(),
+        "lqr_attitude_gain": lqr.attitude_gain(params).tolist(),
+        "reference_models": {
+            "position": _model(POSITION_MODEL, "eq. 38"),
+            "attitude": _model(ATTITUDE_MODEL, "eq. 53"),
+        },
+    }
+
+
+def info_text(d: dict) -> str:
+    lines = ["quadrotor parameters (Table 1, typos fixed)"]
+    for k, v in d["params"].items():
+        lines.append(f"  {k:<14} {v}")
+    lines.append(f"rated rotor speed      {d['w_max_rad_s']:.2f} rad/s")
+    lines.append(f"hover rotor speed      {d['hover_rotor_speed']:.2f} rad/s")
+    u = d["max_control"]
+    lines.append(f"max control U1..U4     {u[0]:.2f} N, {u[1]:.2f} N m, {u[2]:.2f} N m, {u[3]:.2f} N m")
+    for name in ("lqr_position_gain", "lqr_attitude_gain"):
+        lines.append(f"{name} (eq. {'65' if 'position' in name else '69'})")
+        for row in d[name]:
+            lines.append("  [" + "  ".join(f"{x:7.4f}" for x in row) + "]")
+    for key, m in d["reference_models"].items():
+        a = m["denominator"]
+        lines.append(
+            f"{key} reference model ({m['equation']}): {m['numerator']:g}/(s^2 + {a[1]:g} s + {a[2]:g}),"
+            f" overshoot {100 * m['overshoot']:.1f} %, 2 % settling {m['settling_time_2pct_s']:.2f} s"
+        )
+    return "\n".join(lines)
