@@ -1,0 +1,231 @@
+"""Metrics of hand-built flight logs with known answers."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from quadmrac import quaternion
+from quadmrac.flightlog import FlightLog
+from quadmrac.metrics import METRIC_KEYS, flight_metrics, load_metrics, save_metrics
+from quadmrac.params import QuadrotorParams
+
+W_MAX = QuadrotorParams().w_max
+MAX_CONTROL = QuadrotorParams().max_control
+
+
+def make_log(t, **over) -> FlightLog:
+    """A perfect hover at the origin (level, hover rotor speed, zero control) unless overridden."""
+    t = np.asarray(t, dtype=float)
+    n = t.size
+    state = np.zeros((n, 13))
+    state[:, 6] = 1.0
+    fields = dict(
+        t=t, state=state, pos_des=np.zeros((n, 3)), vel_des=np.zeros((n, 3)),
+        yaw_des=np.zeros(n), pos_ref=np.zeros((n, 3)),
+        q_des=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), q_ref=np.zeros((n, 3)),
+        u_cmd=np.zeros((n, 4)), u_applied=np.zeros((n, 4)),
+        rotor_speeds=np.full((n, 4), 0.5 * W_MAX), force_dist=np.zeros((n, 3)),
+        torque_dist=np.zeros((n, 3)), adaptive=np.zeros((n, 0)), adaptive_names=[],
+        scenario="hover", controller="lqr", duration_s=float(t[-1]) if n else 0.0,
+        max_control=MAX_CONTROL.copy(), wall_s=0.25,
+    )
+    fields.update(over)
+    return FlightLog(**fields)
+
+
+T = 10.0
+TT = np.linspace(0.0, T, 1001)
+
+
+def test_keys_exact_and_json_serialisable():
+    m = flight_metrics(make_log(TT), W_MAX)
+    assert tuple(m) == METRIC_KEYS
+    json.dumps(m, allow_nan=False)  # a clean log has no NaN
+    for key in ("rmse_xyz_m", "max_abs_error_xyz_m"):
+        assert isinstance(m[key], list) and len(m[key]) == 3
+    for key in ("control_energy", "control_total_variation", "peak_control",
+                "peak_control_fraction"):
+        assert isinstance(m[key], list) and len(m[key]) == 4
+        assert all(type(v) is float for v in m[key])
+
+
+def test_perfect_hover_is_all_zero():
+    m = flight_metrics(make_log(TT), W_MAX)
+    assert m["rmse_position_m"] == 0.0
+    assert m["rmse_attitude"] == 0.0
+    assert m["iae_position"] == 0.0
+    assert m["control_energy"] == [0.0] * 4
+    assert m["saturation_fraction"] == 0.0
+    assert m["flown_s"] == pytest.approx(T)
+    assert m["duration_s"] == pytest.approx(T)
+    assert m["wall_s"] == 0.25
+    assert m["diverged"] is False and m["diverged_time_s"] is None and m["diverged_reason"] == ""
+
+
+def test_constant_x_error():
+    log = make_log(TT)
+    log.state[:, 0] = 0.1
+    m = flight_metrics(log, W_MAX)
+    assert m["rmse_position_m"] == pytest.approx(0.1, rel=1e-12)
+    assert m["rmse_xyz_m"] == pytest.approx([0.1, 0.0, 0.0], abs=1e-15)
+    assert m["max_position_error_m"] == pytest.approx(0.1)
+    assert m["max_abs_error_xyz_m"] == pytest.approx([0.1, 0.0, 0.0])
+    assert m["iae_position"] == pytest.approx(0.1 * T, rel=1e-12)
+    # t |e| is linear in t: the trapezoid rule is exact
+    assert m["itae_position"] == pytest.approx(0.1 * T**2 / 2, rel=1e-12)
+    # the reference model output is also 0 here
+    assert m["rmse_model_following_m"] == pytest.approx(0.1)
+
+
+def test_euclidean_error_and_model_following_is_separate():
+    log = make_log(TT)
+    log.state[:, 0] = 0.3
+    log.state[:, 2] = -0.4  # |e| = 0.5
+    log.pos_ref[:, 0] = 0.3  # model-following error only on z
+    m = flight_metrics(log, W_MAX)
+    assert m["rmse_position_m"] == pytest.approx(0.5)
+    assert m["rmse_xyz_m"] == pytest.approx([0.3, 0.0, 0.4])
+    assert m["max_abs_error_xyz_m"] == pytest.approx([0.3, 0.0, 0.4])
+    assert m["rmse_model_following_m"] == pytest.approx(0.4)
+    assert m["iae_position"] == pytest.approx(0.5 * T)
+
+
+def test_sinusoidal_error_rmse():
+    log = make_log(TT)
+    log.state[:, 1] = 0.2 * np.sin(2 * np.pi * TT / 2.5)  # 4 full periods
+    m = flight_metrics(log, W_MAX)
+    # mean over the samples includes both end points (both 0): close to 0.2 / sqrt(2)
+    assert m["rmse_xyz_m"][1] == pytest.approx(0.2 / math.sqrt(2), rel=1e-3)
+    assert m["max_abs_error_xyz_m"][1] == pytest.approx(0.2, rel=1e-4)
+    assert m["iae_position"] == pytest.approx(0.2 * 2 / np.pi * T, rel=1e-4)
+
+
+def test_control_energy_of_sinusoids():
+    log = make_log(TT)
+    amp = np.array([4.0, 0.5, 0.3, 0.1])
+    u = amp * np.sin(2 * np.pi * TT[:, None] / 2.0)  # 5 full periods
+    u[:, 0] += 4.5  # U1 = 4.5 + 4 sin: energy = (4.5^2 + 4^2 / 2) T
+    log.u_applied[:] = u
+    m = flight_metrics(log, W_MAX)
+    expected = [(4.5**2 + 4.0**2 / 2) * T, 0.5**2 / 2 * T, 0.3**2 / 2 * T, 0.1**2 / 2 * T]
+    assert m["control_energy"] == pytest.approx(expected, rel=1e-9)
+    assert m["peak_control"] == pytest.approx([8.5, 0.5, 0.3, 0.1], rel=1e-4)
+    assert m["peak_control_fraction"] == pytest.approx(
+        list(np.array([8.5, 0.5, 0.3, 0.1]) / MAX_CONTROL), rel=1e-4)
+    assert m["peak_control_fraction"][0] == pytest.approx(8.5 / 13.07, rel=1e-3)
+
+
+def test_commanded_control_is_not_used():
+    log = make_log(TT)
+    log.u_cmd[:] = 100.0
+    log.u_applied[:, 1] = -0.7
+    m = flight_metrics(log, W_MAX)
+    assert m["peak_control"] == [0.0, 0.7, 0.0, 0.0]
+    assert m["control_energy"][1] == pytest.approx(0.49 * T)
+
+
+def test_total_variation_of_ramp_and_square_wave():
+    log = make_log(TT)
+    log.u_applied[:, 0] = 2.0 * TT  # ramp 0 -> 20 N
+    log.u_applied[:, 1] = -0.1 * TT  # ramp down 0 -> -1
+    log.u_applied[:, 2] = np.where(np.arange(TT.size) % 2 == 0, 0.2, -0.2)  # chatter
+    m = flight_metrics(log, W_MAX)
+    tv = m["control_total_variation"]
+    assert tv[0] == pytest.approx(20.0)
+    assert tv[1] == pytest.approx(1.0)
+    assert tv[2] == pytest.approx(0.4 * (TT.size - 1))
+    assert tv[3] == 0.0
+
+
+def test_saturation_fraction():
+    n = 200
+    t = np.linspace(0, 2, n)
+    log = make_log(t)
+    log.rotor_speeds[10:30, 2] = W_MAX  # 20 samples at the top
+    log.rotor_speeds[50:60, 0] = 0.0  # 10 at the bottom
+    log.rotor_speeds[50:60, 3] = W_MAX  # same samples, counted once
+    log.rotor_speeds[100:110, 1] = W_MAX * (1 - 1e-6)  # just below: not saturated
+    log.rotor_speeds[120:125, 1] = 1e-6  # just above zero: not saturated
+    m = flight_metrics(log, W_MAX)
+    assert m["saturation_fraction"] == pytest.approx(30 / n)
+
+
+def test_attitude_error_of_known_rotation():
+    angle = np.deg2rad(10.0)
+    log = make_log(TT)
+    log.state[:, 6:10] = quaternion.from_axis_angle(np.array([0.0, 1.0, 1.0]), angle)
+    m = flight_metrics(log, W_MAX)
+    assert m["rmse_attitude"] == pytest.approx(math.sin(angle / 2), rel=1e-12)
+
+
+def test_attitude_error_relative_to_desired_and_sign_fixed():
+    rng = np.random.default_rng(3)
+    q_des = quaternion.normalize(rng.normal(size=(TT.size, 4)))
+    err = quaternion.from_axis_angle(np.array([1.0, -2.0, 0.5]), np.deg2rad(30.0))
+    q = quaternion.product(q_des, err)
+    q[::2] *= -1.0  # the same attitudes, other hemisphere
+    log = make_log(TT, q_des=q_des)
+    log.state[:, 6:10] = q
+    m = flight_metrics(log, W_MAX)
+    assert m["rmse_attitude"] == pytest.approx(math.sin(np.deg2rad(15.0)), rel=1e-9)
+
+
+def test_diverged_log_keeps_divergence_and_covers_flown_window():
+    t = np.linspace(0.0, 3.2, 321)
+    log = make_log(t, duration_s=20.0, diverged=True, diverged_time=3.21,
+                   diverged_reason="attitude flip", scenario="helix", controller="mrac")
+    log.state[:, 2] = 1.0
+    m = flight_metrics(log, W_MAX)
+    assert m["diverged"] is True
+    assert m["diverged_time_s"] == pytest.approx(3.21)
+    assert m["diverged_reason"] == "attitude flip"
+    assert m["duration_s"] == 20.0
+    assert m["flown_s"] == pytest.approx(3.2)
+    assert m["iae_position"] == pytest.approx(3.2)
+    assert m["scenario"] == "helix" and m["controller"] == "mrac"
+
+
+def test_missing_signals_give_nan_then_null(tmp_path):
+    log = make_log(TT, max_control=None)
+    log.pos_ref[:] = np.nan  # a controller without a reference model
+    m = flight_metrics(log, W_MAX)
+    assert math.isnan(m["rmse_model_following_m"])
+    assert all(math.isnan(v) for v in m["peak_control_fraction"])
+    assert m["rmse_position_m"] == 0.0
+    path = tmp_path / "metrics.json"
+    save_metrics(path, m)
+    text = path.read_text()
+    assert "NaN" not in text
+    raw = json.loads(text)
+    assert raw["rmse_model_following_m"] is None
+    assert raw["peak_control_fraction"] == [None] * 4
+    assert raw["diverged_time_s"] is None
+    assert load_metrics(path) == raw
+    assert list(raw) == list(METRIC_KEYS)
+
+
+def test_json_round_trip_of_values(tmp_path):
+    log = make_log(TT)
+    log.state[:, 0] = 0.1
+    m = flight_metrics(log, W_MAX)
+    path = tmp_path / "sub.json"
+    save_metrics(path, m)
+    assert load_metrics(path) == m
+    assert [p.name for p in tmp_path.iterdir()] == ["sub.json"]  # no temp file left
+    save_metrics(path, [m, m])  # a list of flights
+    assert load_metrics(path) == [m, m]
+
+
+def test_short_logs():
+    one = flight_metrics(make_log(np.array([0.0])), W_MAX)
+    assert one["flown_s"] == 0.0 and one["iae_position"] == 0.0
+    assert one["control_total_variation"] == [0.0] * 4
+    empty = flight_metrics(make_log(np.zeros(0), diverged=True, diverged_time=0.0,
+                                    diverged_reason="non-finite state"), W_MAX)
+    assert empty["flown_s"] == 0.0
+    assert math.isnan(empty["rmse_position_m"]) and math.isnan(empty["saturation_fraction"])
+    json.loads(json.dumps(empty))  # still serialisable (NaN allowed by default)
