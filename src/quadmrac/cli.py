@@ -42,6 +42,9 @@ def main(argv=None) -> None:
         cli.main(args=argv, prog_name="quadmrac", standalone_mode=False)
     except click.exceptions.Abort:
         _fail("aborted")
+    except click.exceptions.NoArgsIsHelpError as exc:  # bare `quadmrac`: help, not an error
+        click.echo(exc.ctx.get_help() if exc.ctx else exc.format_message())
+        sys.exit(0)
     except click.exceptions.ClickException as exc:
         _fail(exc.format_message())
     except ValueError as exc:  # our validation errors: one line, exit 2

@@ -71,7 +71,10 @@ class QuadrotorParams:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"parameter '{f.name}' must be a number, got {value!r}")
             if not math.isfinite(value):
-                raise ParameterError(f"parameter '{f.name}' must be finite, got {value!r}")
+                allowed = " > 0" if f.name in positive else " >= 0" if f.name in non_negative else ""
+                raise ParameterError(
+                    f"parameter '{f.name}' must be a finite number{allowed}, got {value!r}"
+                )
             if f.name in positive and value <= 0:
                 raise ParameterError(f"parameter '{f.name}' must be > 0, got {value!r}")
             if f.name in non_negative and value < 0:
