@@ -1,0 +1,80 @@
+"""The conversion block (eq. 44-52): virtual inputs [Ux, Uy, Uz] -> total thrust U1 and q_d.
+
+Derived for quadmrac's convention (q body-to-world, thrust along the third column of R(q)):
+
+    [Ux, Uy, Uz + m g] = U1 f_GE R(q_d) e_z                       (eq. 21-22, re-derived)
+
+so U1 = |[Ux, Uy, Uz + m g]| / f_GE (eq. 44, unchanged). The desired attitude is the tilt that
+turns e_z onto n = F/|F| (shortest arc) followed by the heading psi_d about body z:
+
+    q_d = q_tilt (x) [cos(psi_d/2), 0, 0, sin(psi_d/2)],
+    q_tilt = [sqrt((1 + n_z)/2), -n_y / sqrt(2 (1 + n_z)), n_x / sqrt(2 (1 + n_z)), 0].
+
+Its components are q0 = a cos(psi/2), q3 = a sin(psi/2) with a = sqrt((1 + n_z)/2), which is
+eq. 48 for q0^2 + q3^2 and tends to the paper's eq. 45 (q3 = sin(psi/2)) as the tilt goes to
+zero; q1, q2 solve eq. 49 with the signs of our convention. The paper's literal eq. 45-52 is
+not a unit quaternion whenever the tilt and the yaw are both non-zero; this form always is.
+
+A downward total force (Uz + m g <= 0) has no upright solution: it is limited to
+``MIN_THRUST_FRACTION`` m g, the vehicle then falls at nearly g but stays upright.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..params import P_G, P_M, QuadrotorParams
+from ..plant import ground_effect_factor
+
+MIN_THRUST_FRACTION = 0.1
+
+
+@njit(cache=True)
+def convert(uv, yaw, z, p, q_out):
+    """U1 from eq. 44 and q_d (written to ``q_out``) for virtual inputs ``uv`` at altitude z."""
+    mg = p[P_M] * p[P_G]
+    fx, fy = uv[0], uv[1]
+    fz = uv[2] + mg
+    if not (fz > MIN_THRUST_FRACTION * mg):
+        fz = MIN_THRUST_FRACTION * mg
+    norm = np.sqrt(fx * fx + fy * fy + fz * fz)
+    nx, ny, nz = fx / norm, fy / norm, fz / norm
+    a = np.sqrt(0.5 * (1.0 + nz))
+    t1 = -ny / (2.0 * a)
+    t2 = nx / (2.0 * a)
+    c, s = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+    # q_tilt (x) q_yaw with q_tilt = [a, t1, t2, 0], q_yaw = [c, 0, 0, s]
+    q_out[0] = a * c
+    q_out[1] = t1 * c + t2 * s
+    q_out[2] = t2 * c - t1 * s
+    q_out[3] = a * s
+    return norm / ground_effect_factor(z, p)
+
+
+def conversion(uv, yaw: float, z: float, params: QuadrotorParams | None = None):
+    """(U1, q_d) for virtual inputs ``uv`` = [Ux, Uy, Uz] (N), heading ``yaw`` and altitude z."""
+    p = (params or QuadrotorParams()).to_array()
+    q = np.empty(4)
+    u1 = convert(np.ascontiguousarray(uv, dtype=float), float(yaw), float(z), p, q)
+    return u1, q
+
+
+@njit(cache=True)
+def body_moments(q, v, out):
+    """Body moments U = G(q)^-1 V with G = q0 I + [q_v]x, so that q_vec'' follows eq. 27.
+
+    Eq. 27 models each vector component q_i as driven by its own moment V_i, which holds at
+    q = identity (G = I, U = V). Since q_vec' = 1/2 G(q) w, applying U = G^-1 V keeps that
+    per-axis form away from the identity (e.g. at the helical path's yaw of -0.5 rad).
+    G^-1 = q0 I + q_v q_v^T / q0 - [q_v]x for a unit quaternion with q0 > 0.
+    """
+    q0, a, b, c = q[0], q[1], q[2], q[3]
+    if q0 < 1e-6:
+        q0 = 1e-6
+    dot = (a * v[0] + b * v[1] + c * v[2]) / q0
+    # [q_v]x v = (b v2 - c v1, c v0 - a v2, a v1 - b v0)
+    out[0] = q0 * v[0] + a * dot - (b * v[2] - c * v[1])
+    out[1] = q0 * v[1] + b * dot - (c * v[0] - a * v[2])
+    out[2] = q0 * v[2] + c * dot - (a * v[1] - b * v[0])
+    return out

@@ -1,0 +1,128 @@
+"""Controller stacks: the cascade position law -> conversion block -> attitude law.
+
+A stack is named by the user (``lqr``, ``mrac``, ...) and made of a position law and an
+attitude law, each a compiled kernel working on plain arrays:
+
+    position law (x, y, z)   -> virtual inputs [Ux, Uy, Uz]            (eq. 23)
+    conversion (eq. 44-52)   -> U1, q_d
+    attitude law (q1, q2, q3)-> virtual moments V                      (eq. 27)
+    body_moments             -> [U2, U3, U4] = G(q)^-1 V
+
+Every stack runs both reference models (eq. 38 on x, y, z with the desired position as
+command; eq. 53 on q1, q2, q3 with q_d as command) so that model-following errors are
+measured the same way for all of them; the MRAC-type laws also adapt against them.
+
+LQR (eq. 56-69) tracks the desired trajectory itself: u = k1 (s_d - s) + k2 (s_d' - s'), with
+s_d' from the trajectory for position and 0 for attitude (derivative on the measurement, no
+kick when q_d jumps at a position update).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..params import QuadrotorParams
+from . import lqr, mrac
+from .conversion import body_moments, convert
+from .reference import ATTITUDE_MODEL, POSITION_MODEL
+
+LAW_LQR, LAW_MRAC = 0, 1
+
+
+@dataclass(frozen=True)
+class StackInfo:
+    name: str
+    position_law: int
+    attitude_law: int
+    description: str
+
+
+STACKS = {
+    "lqr": StackInfo("lqr", LAW_LQR, LAW_LQR,
+                     "LQR position and attitude laws (eq. 56-69), Q = I, R = 1"),
+    "mrac": StackInfo("mrac", LAW_MRAC, LAW_MRAC,
+                      "conventional MRAC (eq. 31-41) on x, y, z and q1, q2, q3, LQR k_x"),
+}
+
+
+class UnknownControllerError(ValueError):
+    pass
+
+
+def stack_info(name: str) -> StackInfo:
+    if name not in STACKS:
+        raise UnknownControllerError(
+            f"unknown controller '{name}': allowed are {', '.join(STACKS)}")
+    return STACKS[name]
+
+
+def adaptive_names(name: str) -> list[str]:
+    info = stack_info(name)
+    names = []
+    if info.position_law == LAW_MRAC:
+        names += [f"{ax}_{n}" for ax in "xyz" for n in mrac.ADAPTIVE_NAMES]
+    if info.attitude_law == LAW_MRAC:
+        names += [f"{ax}_{n}" for ax in ("q1", "q2", "q3") for n in mrac.ADAPTIVE_NAMES]
+    return names
+
+
+def build(name: str, params: QuadrotorParams, pos_h: float, att_h: float,
+          x0: np.ndarray) -> dict:
+    """The arrays a stack's kernels read and update (configuration and initial state)."""
+    stack_info(name)
+    kp = lqr.position_gain(params)
+    ka = lqr.attitude_gain(params)
+    pos_cfg = np.stack([mrac.axis_config(kp[i, 2 * i:2 * i + 2], POSITION_MODEL,
+                                         mrac.POSITION_GAINS, pos_h) for i in range(3)])
+    att_cfg = np.stack([mrac.axis_config(ka[i, 2 * i:2 * i + 2], ATTITUDE_MODEL,
+                                         mrac.ATTITUDE_GAINS, att_h) for i in range(3)])
+    q = x0[6:10] if x0[6] >= 0 else -x0[6:10]
+    pos_st = np.stack([mrac.axis_initial_state((x0[i], 0.0))
+                       for i in range(3)])
+    att_st = np.stack([mrac.axis_initial_state((q[1 + i], 0.0))
+                       for i in range(3)])
+    return {"p_nom": params.to_array(), "pos_cfg": pos_cfg, "pos_st": pos_st,
+            "att_cfg": att_cfg, "att_st": att_st}
+
+
+@njit(cache=True)
+def position_update(law, p_nom, cfg, st, x, pd, vd, yaw_d, uv, q_d):
+    """Position law at one tick: writes the virtual inputs ``uv`` and ``q_d``; returns U1."""
+    for i in range(3):
+        s, sdot = x[i], x[3 + i]
+        if law == LAW_MRAC:
+            uv[i] = mrac.mrac_axis(cfg[i], st[i], s, sdot, pd[i], True)
+        else:
+            uv[i] = cfg[i, mrac.C_KX] * (pd[i] - s) + cfg[i, mrac.C_KX + 1] * (vd[i] - sdot)
+            mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], pd[i])
+    return convert(uv, yaw_d, x[2], p_nom, q_d)
+
+
+@njit(cache=True)
+def attitude_update(law, cfg, st, x, q_d, v, u_out):
+    """Attitude law at one tick: writes [U2, U3, U4] into u_out[1:4]."""
+    sgn = 1.0 if x[6] >= 0.0 else -1.0
+    q = np.empty(4)
+    for i in range(4):
+        q[i] = sgn * x[6 + i]
+    wx, wy, wz = x[10], x[11], x[12]
+    # q_vec' = 1/2 (q0 w + q_v x w)  (eq. 7)
+    qd1 = 0.5 * (q[0] * wx + q[2] * wz - q[3] * wy)
+    qd2 = 0.5 * (q[0] * wy + q[3] * wx - q[1] * wz)
+    qd3 = 0.5 * (q[0] * wz + q[1] * wy - q[2] * wx)
+    qdot = (qd1, qd2, qd3)
+    for i in range(3):
+        s, sdot, r = q[1 + i], qdot[i], q_d[1 + i]
+        if law == LAW_MRAC:
+            v[i] = mrac.mrac_axis(cfg[i], st[i], s, sdot, r, True)
+        else:
+            v[i] = cfg[i, mrac.C_KX] * (r - s) - cfg[i, mrac.C_KX + 1] * sdot
+            mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], r)
+    m = np.empty(3)
+    body_moments(q, v, m)
+    u_out[1] = m[0]
+    u_out[2] = m[1]
+    u_out[3] = m[2]

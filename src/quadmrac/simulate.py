@@ -1,0 +1,198 @@
+"""The multi-rate closed loop and the FlightLog it records.
+
+One plant step of ``dt`` (RK4, :mod:`quadmrac.plant`) per loop iteration; the position law
+runs every ``pos_every`` steps, the attitude law every ``att_every`` steps, and their outputs
+are held in between (zero-order hold). The rotor speeds are recomputed (allocation, eq. 18)
+whenever a law has run. Everything the loop needs is computed beforehand as arrays: the
+desired trajectory at the position ticks and at the log ticks, the disturbance force and
+torque at each plant step, and the plant parameters at each step when an uncertainty schedule
+changes them. The loop itself is one compiled function.
+
+Order within plant step k (t = k dt): position law (if due) -> attitude law (if due) ->
+allocation -> log (if due; the state at t and the inputs applied over [t, t + dt)) -> plant
+step -> divergence checks.
+
+Divergence stops the flight and is a result: a non-finite state, an attitude flip (body z
+pointing below the horizon), a crash (touching the ground faster than ``CRASH_SPEED``) or a
+runaway (more than ``RUNAWAY_DISTANCE`` from the desired position).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numba import njit
+
+from .control import stack as stacks
+from .flightlog import FlightLog
+from .params import N_PARAMS, QuadrotorParams
+from .plant import N_STATE, _rk4_step, controls_from_rotor_speeds, ground_effect_factor
+from .plant import rotor_speeds_from_controls
+
+NA = stacks.mrac.N_ADAPTIVE  # adaptive parameters per axis
+CRASH_SPEED = 2.0  # m/s: touching the ground faster than this is a crash
+RUNAWAY_DISTANCE = 100.0  # m from the desired position
+
+DIVERGENCE_REASONS = ("", "non-finite state", "attitude flip (body z below the horizon)",
+                      "crash into the ground", "runaway (position error > 100 m)")
+
+
+@njit(cache=True)
+def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
+         x0, dt, n_steps, pos_every, att_every, log_every,
+         ref_pd, ref_vd, ref_yaw, log_pd,
+         p_sched, force, torque,
+         log_x, log_posref, log_qd, log_qref, log_ucmd, log_uapp, log_w, log_adapt):
+    x = x0.copy()
+    xn = np.empty(N_STATE)
+    uv = np.zeros(3)
+    q_d = np.zeros(4)
+    q_d[0] = 1.0
+    v = np.zeros(3)
+    u = np.zeros(4)
+    w = np.zeros(4)
+    uapp = np.empty(4)
+    n_sched = p_sched.shape[0]
+    n_log = 0
+    status = 0
+    k_end = n_steps
+    xm_now = np.empty(3)
+    qm_now = np.empty(3)
+    for k in range(n_steps):
+        due = False
+        if k % log_every == 0:  # reference-model outputs at t, before the laws advance them
+            for a in range(3):
+                xm_now[a] = pos_st[a, 0]
+                qm_now[a] = att_st[a, 0]
+        if k % pos_every == 0:
+            j = k // pos_every
+            u[0] = stacks.position_update(pos_law, p_nom, pos_cfg, pos_st, x, ref_pd[j],
+                                          ref_vd[j], ref_yaw[j], uv, q_d)
+            due = True
+        if k % att_every == 0:
+            stacks.attitude_update(att_law, att_cfg, att_st, x, q_d, v, u)
+            due = True
+        p = p_sched[k] if n_sched > 1 else p_sched[0]
+        if due:
+            rotor_speeds_from_controls(u, p_nom, w)
+        if k % log_every == 0:
+            i = n_log
+            log_x[i] = x
+            for a in range(3):
+                log_posref[i, a] = xm_now[a]
+                log_qref[i, a] = qm_now[a]
+                for c in range(NA):
+                    log_adapt[i, NA * a + c] = pos_st[a, 2 + c]
+                    log_adapt[i, 3 * NA + NA * a + c] = att_st[a, 2 + c]
+            log_qd[i] = q_d
+            log_ucmd[i] = u
+            controls_from_rotor_speeds(w, p, uapp)
+            f = ground_effect_factor(x[2], p)
+            for c in range(4):
+                log_uapp[i, c] = f * uapp[c]
+            log_w[i] = w
+            n_log += 1
+        vz_before = x[5]
+        _rk4_step(x, w, p, dt, force[k], torque[k], xn)
+        finite = True
+        for c in range(N_STATE):
+            if not np.isfinite(xn[c]):
+                finite = False
+        if not finite:
+            status = 1
+        elif xn[6] ** 2 + xn[9] ** 2 - xn[7] ** 2 - xn[8] ** 2 < 0.0:
+            status = 2
+        elif xn[2] == 0.0 and vz_before < -CRASH_SPEED:
+            status = 3
+        else:
+            jl = (k + 1) // log_every if (k + 1) // log_every < log_pd.shape[0] else log_pd.shape[0] - 1
+            ex = xn[0] - log_pd[jl, 0]
+            ey = xn[1] - log_pd[jl, 1]
+            ez = xn[2] - log_pd[jl, 2]
+            if ex * ex + ey * ey + ez * ez > RUNAWAY_DISTANCE ** 2:
+                status = 4
+        if status != 0:
+            k_end = k + 1
+            break
+        x[:] = xn
+    return n_log, status, k_end
+
+
+def _ticks(period: float, dt: float, what: str) -> int:
+    n = round(period / dt)
+    if n < 1 or abs(n * dt - period) > 1e-9 * max(1.0, period):
+        raise ValueError(f"{what} period {period!r} s must be a whole multiple of dt = {dt!r} s")
+    return n
+
+
+def simulate(scenario, controller: str, duration: float | None = None) -> FlightLog:
+    """Fly ``scenario`` with the controller stack named ``controller``; return its FlightLog."""
+    info = stacks.stack_info(controller)
+    duration = float(scenario.duration if duration is None else duration)
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a finite number > 0, got {duration!r}")
+    dt = float(scenario.dt)
+    params: QuadrotorParams = scenario.params
+    pos_every = _ticks(1.0 / scenario.position_rate_hz, dt, "position-law")
+    att_every = _ticks(1.0 / scenario.attitude_rate_hz, dt, "attitude-law")
+    log_every = _ticks(1.0 / scenario.log_rate_hz, dt, "log")
+    if log_every % pos_every:
+        raise ValueError("the log period must be a whole multiple of the position-law period")
+    n_steps = int(round(duration / dt))
+    t_steps = np.arange(n_steps) * dt
+
+    t_pos = np.arange(n_steps // pos_every + 1) * pos_every * dt
+    ref = scenario.trajectory.sample(t_pos)
+    t_log = np.arange(n_steps // log_every + 1) * log_every * dt
+    ref_log = scenario.trajectory.sample(t_log)
+
+    p0 = params.to_array()
+    if scenario.uncertainty is not None:
+        p_sched = np.ascontiguousarray(scenario.uncertainty.params_at(p0, t_steps))
+    else:
+        p_sched = p0[None, :].copy()
+    if scenario.disturbance is not None:
+        force = np.ascontiguousarray(scenario.disturbance.force(t_steps), dtype=float)
+        torque = np.ascontiguousarray(scenario.disturbance.torque(t_steps), dtype=float)
+    else:
+        force = np.zeros((n_steps, 3))
+        torque = np.zeros((n_steps, 3))
+
+    x0 = np.asarray(scenario.initial_state, dtype=float).copy()
+    arrays = stacks.build(controller, params, pos_every * dt, att_every * dt, x0)
+    n_log = t_log.size
+    logs = {
+        "log_x": np.zeros((n_log, N_STATE)), "log_posref": np.zeros((n_log, 3)),
+        "log_qd": np.zeros((n_log, 4)), "log_qref": np.zeros((n_log, 3)),
+        "log_ucmd": np.zeros((n_log, 4)), "log_uapp": np.zeros((n_log, 4)),
+        "log_w": np.zeros((n_log, 4)), "log_adapt": np.zeros((n_log, 6 * NA)),
+    }
+    wall0 = time.perf_counter()
+    n_filled, status, k_end = _fly(
+        info.position_law, info.attitude_law, arrays["p_nom"], arrays["pos_cfg"],
+        arrays["pos_st"], arrays["att_cfg"], arrays["att_st"], x0, dt, n_steps, pos_every,
+        att_every, log_every, np.ascontiguousarray(ref.pos), np.ascontiguousarray(ref.vel),
+        np.ascontiguousarray(ref.yaw), np.ascontiguousarray(ref_log.pos), p_sched, force,
+        torque, **logs)
+    wall = time.perf_counter() - wall0
+
+    sl = slice(0, n_filled)
+    idx = np.arange(n_filled) * log_every
+    names = stacks.adaptive_names(controller)
+    adapt = logs["log_adapt"][sl]
+    cols = []
+    if info.position_law == stacks.LAW_MRAC:
+        cols += list(range(3 * NA))
+    if info.attitude_law == stacks.LAW_MRAC:
+        cols += list(range(3 * NA, 6 * NA))
+    return FlightLog(
+        t=t_log[sl], state=logs["log_x"][sl], pos_des=ref_log.pos[sl], vel_des=ref_log.vel[sl],
+        yaw_des=ref_log.yaw[sl], pos_ref=logs["log_posref"][sl], q_des=logs["log_qd"][sl],
+        q_ref=logs["log_qref"][sl], u_cmd=logs["log_ucmd"][sl], u_applied=logs["log_uapp"][sl],
+        rotor_speeds=logs["log_w"][sl], force_dist=force[idx], torque_dist=torque[idx],
+        adaptive=adapt[:, cols], adaptive_names=names, scenario=scenario.name,
+        controller=controller, duration_s=duration, max_control=params.max_control,
+        diverged=status != 0, diverged_time=(k_end * dt if status else None),
+        diverged_reason=DIVERGENCE_REASONS[status], wall_s=wall,
+    )
