@@ -15,8 +15,13 @@ eq. 48 for q0^2 + q3^2 and tends to the paper's eq. 45 (q3 = sin(psi/2)) as the 
 zero; q1, q2 solve eq. 49 with the signs of our convention. The paper's literal eq. 45-52 is
 not a unit quaternion whenever the tilt and the yaw are both non-zero; this form always is.
 
-A downward total force (Uz + m g <= 0) has no upright solution: it is limited to
-``MIN_THRUST_FRACTION`` m g, the vehicle then falls at nearly g but stays upright.
+Two limits the paper does not state keep the cascade safe (docs/paper-map.md):
+- a downward total force (Uz + m g <= 0) has no upright solution: the vertical component is
+  limited to at least ``MIN_THRUST_FRACTION`` m g, so the vehicle falls but stays upright;
+- the tilt of the commanded thrust is limited to ``MAX_TILT_RAD`` by scaling [Ux, Uy] down.
+  Without it a large lateral demand makes |F| (hence U1) large while the attitude loop still
+  lags behind, and the vertical thrust shoots the vehicle upward (seen with MRAC on the
+  survey before this limit existed).
 """
 
 from __future__ import annotations
@@ -28,6 +33,8 @@ from ..params import P_G, P_M, QuadrotorParams
 from ..plant import ground_effect_factor
 
 MIN_THRUST_FRACTION = 0.1
+MAX_TILT_RAD = np.deg2rad(35.0)
+_TAN_MAX_TILT = float(np.tan(MAX_TILT_RAD))
 
 
 @njit(cache=True)
@@ -38,6 +45,11 @@ def convert(uv, yaw, z, p, q_out):
     fz = uv[2] + mg
     if not (fz > MIN_THRUST_FRACTION * mg):
         fz = MIN_THRUST_FRACTION * mg
+    horizontal = np.sqrt(fx * fx + fy * fy)
+    if horizontal > _TAN_MAX_TILT * fz:
+        scale = _TAN_MAX_TILT * fz / horizontal
+        fx *= scale
+        fy *= scale
     norm = np.sqrt(fx * fx + fy * fy + fz * fz)
     nx, ny, nz = fx / norm, fy / norm, fz / norm
     a = np.sqrt(0.5 * (1.0 + nz))
