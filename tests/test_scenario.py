@@ -133,6 +133,8 @@ BAD = [
      "> 0"),
     ('duration = 1\n' + HEAD + '[rates]\nlog_rate_hz = 333\n', "rates.log_rate_hz",
      "whole number"),
+    ('duration = 1\n' + HEAD + '[rates]\nlog_rate_hz = 200\n', "rates.log_rate_hz",
+     "whole multiple of the position"),
     ('duration = 1\n' + HEAD + '[rates]\nctrl_hz = 10\n', "rates.ctrl_hz", "position_rate_hz"),
     ('duration = 1\n' + HEAD + '[uncertainty]\ndrag_rate = -1\n', "uncertainty.drag_rate",
      ">= 0"),

@@ -149,6 +149,11 @@ class Scenario:
                 fail(f"rates.{key}", f"its period 1/{rate:g} s must be a whole number of "
                      f"plant steps dt = {dt:g} s (e.g. {1.0 / (max(k, 1) * dt):g} Hz)")
             object.__setattr__(self, key, float(rate))
+        k_pos = round(1.0 / (self.position_rate_hz * dt))
+        k_log = round(1.0 / (self.log_rate_hz * dt))
+        if k_log % k_pos:  # the log samples the position law's reference
+            fail("rates.log_rate_hz", f"its period must be a whole multiple of the position "
+                 f"law's (1/{self.position_rate_hz:g} s), got 1/{self.log_rate_hz:g} s")
 
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) \
                 or self.seed < 0:
