@@ -1,0 +1,818 @@
+"""Small neural networks: a one-hidden-layer feed-forward net, LM training, NARX, online backprop.
+
+The paper (section III-B-2, III-D, III-E) uses MATLAB's default fitting network: one hidden
+layer of ``tansig`` (= tanh) neurons, a linear output layer, ``mapminmax`` normalisation of the
+inputs and targets to [-1, 1], trained by ``trainlm`` with a random 70/15/15 division and early
+stopping; then, in flight, an online back-propagation step (eq. 54-55) whenever the error
+exceeds 0.0005. This module implements those pieces on plain NumPy arrays, plus compiled
+(Numba) single-sample kernels for use inside a compiled flight loop.
+
+Network
+-------
+:class:`FFNN` holds eight float64 arrays::
+
+    x_min, x_max   (n_in,)          input range (mapminmax settings)
+    y_min, y_max   (n_out,)         target range
+    W1 (H, n_in), b1 (H,)           hidden layer, tanh
+    W2 (n_out, H), b2 (n_out,)      output layer, linear
+
+and computes, for one input ``x`` (original units)::
+
+    xn = 2 (x - x_min) / (x_max - x_min) - 1                 (mapminmax, to [-1, 1])
+    h  = tanh(W1 xn + b1)
+    yn = W2 h + b2                                           (normalised output)
+    y  = (yn + 1) (y_max - y_min) / 2 + y_min                (mapminmax reverse)
+
+Flat parameter vector (:func:`pack_params`, :func:`unpack_params`, :func:`jacobian`)::
+
+    theta = [W1.ravel() (row-major, index j*n_in + i), b1, W2.ravel() (row-major), b2]
+
+Units of the online update (:func:`online_update`, :func:`ffnn_online_update_one`)
+---------------------------------------------------------------------------------
+``e`` is the output error *target - output* in ORIGINAL target units (the same units as ``y``),
+so a positive ``lr`` moves the output toward the target. The threshold test
+``max|e| > threshold`` is made on that original-unit error. Before back-propagation ``e`` is
+converted to normalised units through the mapminmax gain, ``e_n = 2 e / (y_max - y_min)``;
+``lr`` acts in normalised units: the step is exactly ``theta += lr * grad_theta(-1/2 |e_n|^2)``,
+i.e. gradient descent on half the squared normalised error, with ``delta_out = e_n`` (linear
+output; the paper's ``y(1 - y) e`` is for logistic outputs) and
+``delta_h = (1 - h^2) * (W2^T delta_out)`` computed with the weights *before* the step (eq. 55's
+double sum is ordinary back-propagation). Inputs are normalised with the stored x range.
+
+All arrays of a net are updated in place by the online update: the dataclass is frozen (its
+fields cannot be rebound), not its arrays. Use :meth:`FFNN.copy` to keep the offline weights.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+ARRAY_NAMES = ("x_min", "x_max", "y_min", "y_max", "W1", "b1", "W2", "b2")
+FILE_FORMAT = "quadmrac.ffnn"
+FILE_VERSION = 1
+STOP_REASONS = ("goal", "max_epochs", "min_grad", "mu_max", "validation_stop")
+
+
+class WeightsError(ValueError):
+    """A network file is missing, unreadable or inconsistent; the message names the file."""
+
+
+# --------------------------------------------------------------------------------------------
+# The network
+# --------------------------------------------------------------------------------------------
+
+
+def _as_array(a, name: str, ndim: int) -> np.ndarray:
+    arr = np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    if arr.ndim != ndim:
+        raise ValueError(f"FFNN.{name} must have {ndim} dimension(s), got shape {arr.shape}")
+    if not arr.flags.writeable:
+        arr = arr.copy()
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class FFNN:
+    """One hidden tanh layer, linear output, mapminmax normalisation (see the module doc)."""
+
+    x_min: np.ndarray
+    x_max: np.ndarray
+    y_min: np.ndarray
+    y_max: np.ndarray
+    W1: np.ndarray
+    b1: np.ndarray
+    W2: np.ndarray
+    b2: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ARRAY_NAMES:
+            ndim = 2 if name in ("W1", "W2") else 1
+            object.__setattr__(self, name, _as_array(getattr(self, name), name, ndim))
+        problem = _shape_problem({n: getattr(self, n).shape for n in ARRAY_NAMES})
+        if problem:
+            raise ValueError(f"FFNN: {problem}")
+
+    @property
+    def n_in(self) -> int:
+        return self.W1.shape[1]
+
+    @property
+    def n_hidden(self) -> int:
+        return self.W1.shape[0]
+
+    @property
+    def n_out(self) -> int:
+        return self.W2.shape[0]
+
+    @property
+    def n_params(self) -> int:
+        return n_params(self.n_in, self.n_hidden, self.n_out)
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """``(W1, b1, W2, b2, x_min, x_max, y_min, y_max)``: the argument order of the kernels."""
+        return (self.W1, self.b1, self.W2, self.b2, self.x_min, self.x_max, self.y_min, self.y_max)
+
+    def copy(self) -> "FFNN":
+        return FFNN(**{n: getattr(self, n).copy() for n in ARRAY_NAMES})
+
+
+def _shape_problem(shapes: dict) -> str | None:
+    """None if the eight shapes are consistent with each other, else what is wrong."""
+    for name in ARRAY_NAMES:
+        want = 2 if name in ("W1", "W2") else 1
+        if len(shapes[name]) != want:
+            return f"array '{name}' must be {want}-D, got shape {tuple(shapes[name])}"
+    H, n_in = shapes["W1"]
+    n_out = shapes["W2"][0]
+    expected = {
+        "x_min": (n_in,), "x_max": (n_in,), "y_min": (n_out,), "y_max": (n_out,),
+        "W1": (H, n_in), "b1": (H,), "W2": (n_out, H), "b2": (n_out,),
+    }
+    if H < 1 or n_in < 1 or n_out < 1:
+        return f"empty network: W1 has shape {tuple(shapes['W1'])}, W2 {tuple(shapes['W2'])}"
+    for name in ARRAY_NAMES:
+        if tuple(shapes[name]) != expected[name]:
+            return (f"array '{name}' has shape {tuple(shapes[name])}, inconsistent with "
+                    f"W1 {tuple(shapes['W1'])} and W2 {tuple(shapes['W2'])} "
+                    f"(expected {expected[name]})")
+    return None
+
+
+def n_params(n_in: int, n_hidden: int, n_out: int) -> int:
+    """Length of the flat parameter vector."""
+    return n_hidden * n_in + n_hidden + n_out * n_hidden + n_out
+
+
+def mapminmax_apply(x, x_min, x_max) -> np.ndarray:
+    """MATLAB ``mapminmax('apply')`` to [-1, 1]: ``2 (x - x_min) / (x_max - x_min) - 1``."""
+    return 2.0 * (np.asarray(x, dtype=np.float64) - x_min) / (x_max - x_min) - 1.0
+
+
+def mapminmax_reverse(yn, y_min, y_max) -> np.ndarray:
+    """MATLAB ``mapminmax('reverse')`` from [-1, 1]: ``(yn + 1) (y_max - y_min) / 2 + y_min``."""
+    return (np.asarray(yn, dtype=np.float64) + 1.0) * (y_max - y_min) / 2.0 + y_min
+
+
+def data_range(A, axis=0) -> tuple[np.ndarray, np.ndarray]:
+    """Column-wise (min, max) of data; a constant column gets (c - 1, c + 1) so it maps to 0."""
+    A = np.asarray(A, dtype=np.float64)
+    if A.ndim == 1:
+        A = A[:, None]
+    lo = A.min(axis=axis)
+    hi = A.max(axis=axis)
+    const = ~(hi > lo)
+    lo = np.where(const, lo - 1.0, lo)
+    hi = np.where(const, hi + 1.0, hi)
+    return lo, hi
+
+
+def _range_arrays(r, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = r
+    lo = np.broadcast_to(np.asarray(lo, dtype=np.float64), (n,)).copy()
+    hi = np.broadcast_to(np.asarray(hi, dtype=np.float64), (n,)).copy()
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        raise ValueError(f"{what} must be finite with max > min, got min={lo}, max={hi}")
+    return lo, hi
+
+
+def _generator(rng) -> np.random.Generator:
+    if isinstance(rng, np.random.Generator):
+        return rng
+    return np.random.default_rng(rng)
+
+
+def init_ffnn(n_in: int, n_hidden: int, n_out: int, x_range, y_range, rng=0) -> FFNN:
+    """A fresh net, initialised like MATLAB's ``initnw`` (Nguyen-Widrow), deterministic for a seed.
+
+    ``x_range = (x_min, x_max)`` and ``y_range = (y_min, y_max)``, each a scalar or an array of
+    length n_in / n_out. ``rng`` is a ``numpy.random.Generator`` or a seed.
+
+    Hidden layer (in the normalised input space [-1, 1]^n_in, scaled to tanh's active region
+    [-2, 2] as ``initnw`` does): rows of W1 are random directions of length
+    ``2 * 0.7 * H^(1/n_in)``, biases ``2 * 0.7 * H^(1/n_in) * linspace(-1, 1, H) * sign(W1[:, 0])``
+    (0 if H == 1). Output layer: uniform in [-0.5, 0.5].
+    """
+    if min(n_in, n_hidden, n_out) < 1:
+        raise ValueError(f"n_in, n_hidden, n_out must be >= 1, got {n_in}, {n_hidden}, {n_out}")
+    g = _generator(rng)
+    x_min, x_max = _range_arrays(x_range, n_in, "x_range")
+    y_min, y_max = _range_arrays(y_range, n_out, "y_range")
+    mag = 0.7 * n_hidden ** (1.0 / n_in)
+    d = g.standard_normal((n_hidden, n_in))
+    norms = np.sqrt(np.sum(d * d, axis=1, keepdims=True))
+    d = d / np.where(norms > 0, norms, 1.0)
+    W1 = 2.0 * mag * d
+    if n_hidden == 1:
+        b1 = np.zeros(1)
+    else:
+        b1 = 2.0 * mag * np.linspace(-1.0, 1.0, n_hidden) * np.sign(W1[:, 0])
+    W2 = g.uniform(-0.5, 0.5, (n_out, n_hidden))
+    b2 = g.uniform(-0.5, 0.5, n_out)
+    return FFNN(x_min, x_max, y_min, y_max, W1, b1, W2, b2)
+
+
+def _forward_norm(W1, b1, W2, b2, Xn):
+    h = np.tanh(Xn @ W1.T + b1)
+    return h @ W2.T + b2, h
+
+
+def forward(net: FFNN, X) -> np.ndarray:
+    """Outputs in original units: X (N, n_in) -> Y (N, n_out); a vector (n_in,) -> (n_out,)."""
+    X = np.asarray(X, dtype=np.float64)
+    single = X.ndim == 1
+    X2 = X[None, :] if single else X
+    if X2.ndim != 2 or X2.shape[1] != net.n_in:
+        raise ValueError(f"forward: X must have shape (N, {net.n_in}), got {X.shape}")
+    yn, _ = _forward_norm(net.W1, net.b1, net.W2, net.b2, mapminmax_apply(X2, net.x_min, net.x_max))
+    Y = mapminmax_reverse(yn, net.y_min, net.y_max)
+    return Y[0] if single else Y
+
+
+def pack_params(net: FFNN) -> np.ndarray:
+    """Flat parameter vector ``[W1.ravel(), b1, W2.ravel(), b2]`` (a copy)."""
+    return np.concatenate([net.W1.ravel(), net.b1, net.W2.ravel(), net.b2])
+
+
+def _split_params(theta, n_in, H, n_out):
+    i1 = H * n_in
+    i2 = i1 + H
+    i3 = i2 + n_out * H
+    return (theta[:i1].reshape(H, n_in), theta[i1:i2],
+            theta[i2:i3].reshape(n_out, H), theta[i3:i3 + n_out])
+
+
+def unpack_params(theta, like: FFNN) -> FFNN:
+    """A new net with the flat parameters ``theta`` and the shapes and ranges of ``like``."""
+    theta = np.asarray(theta, dtype=np.float64)
+    if theta.shape != (like.n_params,):
+        raise ValueError(f"unpack_params: theta must have shape ({like.n_params},), got {theta.shape}")
+    W1, b1, W2, b2 = (a.copy() for a in _split_params(theta, like.n_in, like.n_hidden, like.n_out))
+    return FFNN(like.x_min.copy(), like.x_max.copy(), like.y_min.copy(), like.y_max.copy(),
+                W1, b1, W2, b2)
+
+
+def _jacobian_norm(W1, b1, W2, b2, Xn):
+    """(yn (N, n_out), J (N, n_out, P)): normalised outputs and d yn / d theta."""
+    N = Xn.shape[0]
+    H, n_in = W1.shape
+    n_out = W2.shape[0]
+    yn, h = _forward_norm(W1, b1, W2, b2, Xn)
+    G = W2[None, :, :] * (1.0 - h * h)[:, None, :]  # (N, n_out, H): d yn_o / d a_j
+    J = np.zeros((N, n_out, n_params(n_in, H, n_out)))
+    i1 = H * n_in
+    i2 = i1 + H
+    J[:, :, :i1] = (G[:, :, :, None] * Xn[:, None, None, :]).reshape(N, n_out, i1)
+    J[:, :, i1:i2] = G
+    for o in range(n_out):
+        J[:, o, i2 + o * H:i2 + (o + 1) * H] = h
+        J[:, o, i2 + n_out * H + o] = 1.0
+    return yn, J
+
+
+def jacobian(net: FFNN, X) -> np.ndarray:
+    """Analytic Jacobian of the NORMALISED outputs w.r.t. the flat parameters: (N, n_out, P)."""
+    X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+    _, J = _jacobian_norm(net.W1, net.b1, net.W2, net.b2, mapminmax_apply(X, net.x_min, net.x_max))
+    return J
+
+
+# --------------------------------------------------------------------------------------------
+# Levenberg-Marquardt training (MATLAB trainlm semantics)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class TrainingRecord:
+    """Per-epoch history of :func:`train_lm`; index 0 is the initial net (epoch 0).
+
+    MSEs are in ORIGINAL target units (mean over samples and outputs); NaN for an empty subset.
+    ``gradient`` is ``2 ||J^T e||`` of the training sum of squared errors in the performance
+    units. ``best_epoch`` is the epoch of the returned weights.
+    """
+
+    epoch: np.ndarray
+    train_mse: np.ndarray
+    val_mse: np.ndarray
+    test_mse: np.ndarray
+    mu: np.ndarray
+    gradient: np.ndarray
+    best_epoch: int
+    stop_reason: str
+    train_ind: np.ndarray
+    val_ind: np.ndarray
+    test_ind: np.ndarray
+    performance: str = "original"
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def n_epochs(self) -> int:
+        """Number of LM epochs run (the record has n_epochs + 1 entries)."""
+        return int(self.epoch[-1])
+
+    @property
+    def best_train_mse(self) -> float:
+        return float(self.train_mse[self.best_epoch])
+
+    @property
+    def best_val_mse(self) -> float:
+        return float(self.val_mse[self.best_epoch])
+
+    @property
+    def best_test_mse(self) -> float:
+        return float(self.test_mse[self.best_epoch])
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary and history (NaN -> None)."""
+        def clean(a):
+            return [None if not math.isfinite(v) else float(v) for v in np.asarray(a, float)]
+
+        return {
+            "stop_reason": self.stop_reason, "best_epoch": self.best_epoch,
+            "n_epochs": self.n_epochs, "performance": self.performance,
+            "n_train": int(self.train_ind.size), "n_val": int(self.val_ind.size),
+            "n_test": int(self.test_ind.size),
+            "best_train_mse": clean([self.best_train_mse])[0],
+            "best_val_mse": clean([self.best_val_mse])[0],
+            "best_test_mse": clean([self.best_test_mse])[0],
+            "settings": dict(self.settings),
+            "train_mse": clean(self.train_mse), "val_mse": clean(self.val_mse),
+            "test_mse": clean(self.test_mse), "mu": clean(self.mu),
+            "gradient": clean(self.gradient),
+        }
+
+
+def divide_rand(n: int, split, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """MATLAB ``dividerand``: n_val = round(r_val n), n_test = round(r_test n), train the rest.
+
+    Indices are drawn from one random permutation and returned sorted.
+    """
+    r_train, r_val, r_test = (float(s) for s in split)
+    if min(r_train, r_val, r_test) < 0 or abs(r_train + r_val + r_test - 1.0) > 1e-9:
+        raise ValueError(f"split must be three non-negative ratios summing to 1, got {split}")
+    n_val = int(round(r_val * n))
+    n_test = int(round(r_test * n))
+    n_train = n - n_val - n_test
+    if n_train < 1:
+        raise ValueError(f"split {split} of {n} samples leaves no training samples")
+    perm = _generator(rng).permutation(n)
+    return (np.sort(perm[:n_train]), np.sort(perm[n_train:n_train + n_val]),
+            np.sort(perm[n_train + n_val:]))
+
+
+def train_lm(X, Y, n_hidden: int = 10, seed=0, split=(0.7, 0.15, 0.15), max_epochs: int = 1000,
+             max_fail: int = 6, mu: float = 1e-3, mu_dec: float = 0.1, mu_inc: float = 10.0,
+             min_grad: float = 1e-7, mu_max: float = 1e10, goal: float = 0.0,
+             performance: str = "original") -> tuple[FFNN, TrainingRecord]:
+    """Train a fitting net with Levenberg-Marquardt, as MATLAB ``fitnet`` + ``trainlm`` do.
+
+    X (N, n_in), Y (N, n_out) or (N,). ``seed`` (int or Generator) drives, in this order, the
+    random train/validation/test division (:func:`divide_rand`) and the initial weights
+    (:func:`init_ffnn`); the result is bitwise reproducible for a seed. The mapminmax ranges
+    come from all of X and Y (MATLAB configures them on the whole data set).
+
+    Each epoch solves ``(J^T J + mu I) dx = J^T e`` on the training set (e = target - output,
+    J = d output / d theta); the step is accepted if the training MSE decreases, then
+    ``mu *= mu_dec`` (not below 1e-20); otherwise ``mu *= mu_inc`` and the step is retried,
+    up to ``mu_max``. Stopping, checked before each epoch in MATLAB's order: training MSE (in
+    performance units)
+    <= goal ("goal"), ``max_epochs`` ("max_epochs"), gradient <= min_grad ("min_grad"),
+    mu >= mu_max ("mu_max"), and the validation MSE not having improved for ``max_fail``
+    consecutive epochs ("validation_stop"; an epoch with an equal MSE does not count).
+    The returned net has the weights of the best-validation epoch (the last epoch if there is
+    no validation set).
+
+    ``performance="original"`` (MATLAB's default, ``normalization='none'``) minimises the MSE
+    in original target units; ``"normalized"`` minimises it on mapminmax-normalised targets
+    (weights all outputs equally). The record's MSEs are in original units either way.
+    """
+    if performance not in ("original", "normalized"):
+        raise ValueError(f"performance must be 'original' or 'normalized', got {performance!r}")
+    X = np.asarray(X, dtype=np.float64)
+    Y = np.asarray(Y, dtype=np.float64)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    if X.ndim == 1:
+        X = X[:, None]
+    if X.ndim != 2 or Y.ndim != 2 or X.shape[0] != Y.shape[0]:
+        raise ValueError(f"train_lm: X (N, n_in) and Y (N, n_out) expected, got {X.shape}, {Y.shape}")
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
+        raise ValueError("train_lm: X and Y must be finite")
+    if max_fail < 1 or max_epochs < 0:
+        raise ValueError(f"max_fail must be >= 1 and max_epochs >= 0, got {max_fail}, {max_epochs}")
+    N, n_in = X.shape
+    n_out = Y.shape[1]
+    g = _generator(seed)
+    tr_i, va_i, te_i = divide_rand(N, split, g)
+    x_min, x_max = data_range(X)
+    y_min, y_max = data_range(Y)
+    net0 = init_ffnn(n_in, n_hidden, n_out, (x_min, x_max), (y_min, y_max), g)
+
+    Xn = mapminmax_apply(X, x_min, x_max)
+    Tn = mapminmax_apply(Y, y_min, y_max)
+    half_range = (y_max - y_min) / 2.0  # original = half_range * normalised (+ offset)
+    scale = half_range if performance == "original" else np.ones(n_out)
+    sq_half = half_range * half_range
+    shapes = (n_in, n_hidden, n_out)
+    Xtr, Ttr = Xn[tr_i], Tn[tr_i]
+    P = n_params(*shapes)
+    eye = np.eye(P)
+
+    def mse_orig(theta, idx):
+        if idx.size == 0:
+            return math.nan
+        yn, _ = _forward_norm(*_split_params(theta, *shapes), Xn[idx])
+        return float(np.mean((Tn[idx] - yn) ** 2 * sq_half))
+
+    def perf_train(theta):
+        yn, _ = _forward_norm(*_split_params(theta, *shapes), Xtr)
+        return float(np.mean(((Ttr - yn) * scale) ** 2))
+
+    def lin_system(theta):
+        yn, J = _jacobian_norm(*_split_params(theta, *shapes), Xtr)
+        J = (J * scale[None, :, None]).reshape(-1, P)
+        e = ((Ttr - yn) * scale).ravel()
+        je = J.T @ e
+        return J.T @ J, je, float(np.mean(e * e)), 2.0 * float(np.sqrt(je @ je))
+
+    theta = pack_params(net0)
+    jj, je, perf, grad = lin_system(theta)
+    hist = {"train": [mse_orig(theta, tr_i)], "val": [mse_orig(theta, va_i)],
+            "test": [mse_orig(theta, te_i)], "mu": [mu], "grad": [grad]}
+    has_val = va_i.size > 0
+    best_theta, best_v, best_epoch = theta.copy(), hist["val"][0], 0
+    val_fail = 0
+    epoch = 0
+    while True:
+        if perf <= goal:
+            stop = "goal"
+        elif epoch >= max_epochs:
+            stop = "max_epochs"
+        elif grad <= min_grad:
+            stop = "min_grad"
+        elif mu >= mu_max:
+            stop = "mu_max"
+        elif has_val and val_fail >= max_fail:
+            stop = "validation_stop"
+        else:
+            stop = None
+        if stop is not None:
+            break
+        while mu <= mu_max:
+            try:
+                dx = scipy.linalg.solve(jj + mu * eye, je, assume_a="pos", check_finite=False)
+            except (np.linalg.LinAlgError, ValueError):
+                dx = None
+            if dx is not None and np.all(np.isfinite(dx)):
+                theta2 = theta + dx
+                perf2 = perf_train(theta2)
+                if perf2 < perf:
+                    theta = theta2
+                    mu = max(mu * mu_dec, 1e-20)
+                    break
+            mu = mu * mu_inc
+        epoch += 1
+        jj, je, perf, grad = lin_system(theta)
+        hist["train"].append(mse_orig(theta, tr_i))
+        hist["val"].append(mse_orig(theta, va_i))
+        hist["test"].append(mse_orig(theta, te_i))
+        hist["mu"].append(mu)
+        hist["grad"].append(grad)
+        v = hist["val"][-1]
+        if has_val:
+            if v < best_v:
+                best_theta, best_v, best_epoch, val_fail = theta.copy(), v, epoch, 0
+            elif v > best_v:
+                val_fail += 1
+    if not has_val:
+        best_theta, best_epoch = theta, epoch
+    net = unpack_params(best_theta, net0)
+    record = TrainingRecord(
+        epoch=np.arange(epoch + 1), train_mse=np.array(hist["train"]),
+        val_mse=np.array(hist["val"]), test_mse=np.array(hist["test"]),
+        mu=np.array(hist["mu"]), gradient=np.array(hist["grad"]), best_epoch=best_epoch,
+        stop_reason=stop, train_ind=tr_i, val_ind=va_i, test_ind=te_i, performance=performance,
+        settings={"n_hidden": n_hidden, "split": [float(s) for s in split],
+                  "max_epochs": max_epochs, "max_fail": max_fail, "mu": hist["mu"][0],
+                  "mu_dec": mu_dec, "mu_inc": mu_inc, "min_grad": min_grad, "mu_max": mu_max,
+                  "goal": goal, "seed": seed if isinstance(seed, int) else None},
+    )
+    return net, record
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled single-sample kernels
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x, out):
+    """Forward pass of one sample, original units in and out; writes ``out`` (n_out,).
+
+    No allocation: the hidden activations are used as they are computed.
+    """
+    H, n_in = W1.shape
+    n_out = W2.shape[0]
+    for o in range(n_out):
+        out[o] = b2[o]
+    for j in range(H):
+        a = b1[j]
+        for i in range(n_in):
+            a += W1[j, i] * (2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0)
+        hj = math.tanh(a)
+        for o in range(n_out):
+            out[o] += W2[o, j] * hj
+    for o in range(n_out):
+        out[o] = (out[o] + 1.0) * (y_max[o] - y_min[o]) / 2.0 + y_min[o]
+
+
+@njit(cache=True)
+def ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x, e, lr, threshold):
+    """One online back-propagation step (eq. 54-55, corrected) in place; True if it updated.
+
+    ``e`` (n_out,) = target - output at ``x``, in original target units; nothing changes
+    unless ``max|e| > threshold``. ``lr`` acts in normalised units (see the module doc).
+    No allocation.
+    """
+    H, n_in = W1.shape
+    n_out = W2.shape[0]
+    emax = 0.0
+    for o in range(n_out):
+        ae = abs(e[o])
+        if not ae <= emax:  # also catches NaN, which then fails the threshold test below
+            emax = ae
+    if not emax > threshold:
+        return False
+    for j in range(H):
+        a = b1[j]
+        for i in range(n_in):
+            a += W1[j, i] * (2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0)
+        hj = math.tanh(a)
+        back = 0.0
+        for o in range(n_out):
+            d_o = 2.0 * e[o] / (y_max[o] - y_min[o])
+            back += W2[o, j] * d_o
+            W2[o, j] += lr * d_o * hj
+        d_h = (1.0 - hj * hj) * back
+        for i in range(n_in):
+            W1[j, i] += lr * d_h * (2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0)
+        b1[j] += lr * d_h
+    for o in range(n_out):
+        b2[o] += lr * (2.0 * e[o] / (y_max[o] - y_min[o]))
+    return True
+
+
+def online_update(net: FFNN, x, e, lr: float, threshold: float = 0.0005) -> bool:
+    """NumPy online back-propagation step on ``net`` in place; True if it updated.
+
+    Same rule and units as :func:`ffnn_online_update_one`: ``e`` = target - output at ``x``
+    in original target units (a scalar is allowed for one output), update only if
+    ``max|e| > threshold``; ``e_n = 2 e / (y_max - y_min)``, ``delta_out = e_n``,
+    ``delta_h = (1 - h^2) (W2^T delta_out)`` with the pre-step W2, then
+    ``W2 += lr delta_out h^T, b2 += lr delta_out, W1 += lr delta_h xn^T, b1 += lr delta_h``.
+    """
+    x = np.asarray(x, dtype=np.float64).reshape(net.n_in)
+    e = np.asarray(e, dtype=np.float64).reshape(net.n_out)
+    if not np.max(np.abs(e)) > threshold:
+        return False
+    xn = 2.0 * (x - net.x_min) / (net.x_max - net.x_min) - 1.0
+    h = np.tanh(net.W1 @ xn + net.b1)
+    d_out = 2.0 * e / (net.y_max - net.y_min)
+    d_h = (1.0 - h * h) * (net.W2.T @ d_out)
+    W1, b1, W2, b2 = net.W1, net.b1, net.W2, net.b2  # in place (the dataclass is frozen)
+    W2 += lr * np.outer(d_out, h)
+    b2 += lr * d_out
+    W1 += lr * np.outer(d_h, xn)
+    b1 += lr * d_h
+    return True
+
+
+# --------------------------------------------------------------------------------------------
+# NARX
+# --------------------------------------------------------------------------------------------
+
+
+def _narx_check(u, y, nu, ny):
+    if int(nu) != nu or int(ny) != ny or nu < 1 or ny < 1:
+        raise ValueError(f"nu and ny must be integers >= 1, got {nu}, {ny}")
+    u = np.asarray(u, dtype=np.float64)
+    if u.ndim != 1:
+        raise ValueError(f"u must be 1-D, got shape {u.shape}")
+    if y is not None:
+        y = np.asarray(y, dtype=np.float64)
+        if y.shape != u.shape:
+            raise ValueError(f"u and y must have the same 1-D shape, got {u.shape}, {y.shape}")
+    return u, y, int(nu), int(ny)
+
+
+def narx_regressors(u, y, nu: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """Series-parallel (open-loop) NARX data from measured u (N,), y (N,).
+
+    With k0 = max(nu, ny) - 1, for k = k0, ..., N - 2, row k - k0 is::
+
+        X[k - k0] = [y(k), y(k-1), ..., y(k-ny+1), u(k), u(k-1), ..., u(k-nu+1)]  (ny + nu)
+        T[k - k0] = [y(k+1)]                                                        (1,)
+
+    so X has shape (N - k0 - 1, ny + nu) and T (N - k0 - 1, 1). (MATLAB's ``narxnet`` with
+    delays 1:nu and 1:ny predicting y(k) is the same model shifted by one step.)
+    """
+    u, y, nu, ny = _narx_check(u, y, nu, ny)
+    k0 = max(nu, ny) - 1
+    N = u.size
+    M = N - k0 - 1
+    if M < 1:
+        raise ValueError(f"need more than max(nu, ny) = {k0 + 1} samples, got {N}")
+    k = np.arange(k0, N - 1)
+    cols = [y[k - d] for d in range(ny)] + [u[k - d] for d in range(nu)]
+    return np.stack(cols, axis=1), y[k + 1][:, None].copy()
+
+
+@njit(cache=True)
+def _narx_sim_kernel(W1, b1, W2, b2, x_min, x_max, y_min, y_max, u, y, nu, ny, k0):
+    reg = np.empty(ny + nu)
+    out = np.empty(1)
+    for k in range(k0, u.size - 1):
+        for d in range(ny):
+            reg[d] = y[k - d]
+        for d in range(nu):
+            reg[ny + d] = u[k - d]
+        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, reg, out)
+        y[k + 1] = out[0]
+
+
+def narx_simulate(net: FFNN, u, y0, nu: int, ny: int) -> np.ndarray:
+    """Closed-loop (parallel) simulation: the net's own predictions are fed back.
+
+    ``y0`` gives the first max(nu, ny) outputs y(0), ..., y(k0) (a scalar if nu = ny = 1);
+    returns y (N,) with y[:k0+1] = y0 and y(k+1) = net([y(k..k-ny+1), u(k..k-nu+1)]) with
+    the layout of :func:`narx_regressors`.
+    """
+    u, _, nu, ny = _narx_check(u, None, nu, ny)
+    if net.n_in != nu + ny or net.n_out != 1:
+        raise ValueError(f"net has {net.n_in} inputs and {net.n_out} outputs; NARX with "
+                         f"nu={nu}, ny={ny} needs {nu + ny} inputs and 1 output")
+    k0 = max(nu, ny) - 1
+    y0 = np.atleast_1d(np.asarray(y0, dtype=np.float64))
+    if y0.shape != (k0 + 1,):
+        raise ValueError(f"y0 must hold max(nu, ny) = {k0 + 1} initial outputs, got shape {y0.shape}")
+    if u.size < k0 + 1:
+        raise ValueError(f"u must have at least {k0 + 1} samples, got {u.size}")
+    y = np.empty(u.size)
+    y[:k0 + 1] = y0
+    _narx_sim_kernel(*net.arrays(), np.ascontiguousarray(u), y, nu, ny, k0)
+    return y
+
+
+# --------------------------------------------------------------------------------------------
+# Files: <path>.npz (arrays only) + <path>.json (metadata and shapes), written atomically
+# --------------------------------------------------------------------------------------------
+
+
+def _base(path) -> Path:
+    p = Path(path)
+    if p.suffix in (".npz", ".json"):
+        p = p.with_suffix("")
+    return p
+
+
+def _atomic_write(target: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def save_ffnn(path_without_ext, net: FFNN, metadata: dict | None = None) -> tuple[Path, Path]:
+    """Write ``<path>.npz`` (the eight arrays, ``np.savez``) and ``<path>.json``, atomically.
+
+    The JSON holds ``{"format", "version", "arrays": {name: shape}, "metadata": metadata}``;
+    ``metadata`` must be JSON-serialisable (strict JSON: no NaN). A trailing ``.npz``/``.json``
+    on the path is dropped. Returns the two paths.
+    """
+    base = _base(path_without_ext)
+    npz, js = base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
+    doc = {"format": FILE_FORMAT, "version": FILE_VERSION,
+           "arrays": {n: list(getattr(net, n).shape) for n in ARRAY_NAMES},
+           "metadata": {} if metadata is None else metadata}
+    try:
+        text = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"save_ffnn: metadata is not JSON-serialisable: {exc}") from None
+    arrays = {n: getattr(net, n) for n in ARRAY_NAMES}
+    _atomic_write(npz, lambda f: np.savez(f, **arrays))
+    _atomic_write(js, lambda f: f.write((text + "\n").encode("utf-8")))
+    return npz, js
+
+
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+def load_ffnn(path_without_ext, expected_shapes=None) -> tuple[FFNN, dict]:
+    """Read a net written by :func:`save_ffnn`; return ``(net, metadata)``.
+
+    Never unpickles. Checks: both files exist and parse, the eight arrays and no others, each
+    floating-point, shapes consistent with each other and with the JSON, finite values,
+    x_max > x_min and y_max > y_min. ``expected_shapes`` may be ``(n_in, n_hidden, n_out)``
+    or a dict ``{array name: shape}``. Any problem raises :class:`WeightsError` with one line
+    naming the file and what is wrong.
+    """
+    base = _base(path_without_ext)
+    npz, js = base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
+
+    def fail(file, msg):
+        raise WeightsError(f"{file}: {msg}")
+
+    if not npz.is_file():
+        fail(npz, "file not found")
+    if not js.is_file():
+        fail(js, "file not found (the metadata file must sit next to the .npz)")
+    if not zipfile.is_zipfile(npz):
+        fail(npz, "not a valid .npz archive (not a zip file)")
+    arrays = {}
+    try:
+        with np.load(npz, allow_pickle=False) as data:
+            names = set(data.files)
+            for name in ARRAY_NAMES:
+                if name not in names:
+                    fail(npz, f"missing array '{name}' (has: {', '.join(sorted(names)) or 'none'})")
+            extra = sorted(names - set(ARRAY_NAMES))
+            if extra:
+                fail(npz, f"unexpected array(s) {', '.join(repr(n) for n in extra)}")
+            for name in ARRAY_NAMES:
+                try:
+                    arrays[name] = data[name]
+                except WeightsError:
+                    raise
+                except Exception as exc:  # corrupt member, CRC error, object array, ...
+                    fail(npz, f"cannot read array '{name}' ({_one_line(exc)})")
+    except WeightsError:
+        raise
+    except Exception as exc:  # not a zip, truncated archive, ...
+        fail(npz, f"not a valid .npz archive ({_one_line(exc)})")
+
+    for name, a in arrays.items():
+        if not np.issubdtype(a.dtype, np.floating):
+            fail(npz, f"array '{name}' has dtype {a.dtype}, expected floating point")
+    problem = _shape_problem({n: a.shape for n, a in arrays.items()})
+    if problem:
+        fail(npz, problem)
+    for name in ARRAY_NAMES:
+        if not np.all(np.isfinite(arrays[name])):
+            fail(npz, f"array '{name}' contains non-finite values (NaN or inf)")
+    for lo, hi in (("x_min", "x_max"), ("y_min", "y_max")):
+        bad = np.flatnonzero(~(arrays[hi] > arrays[lo]))
+        if bad.size:
+            fail(npz, f"{hi} <= {lo} at index {int(bad[0])} "
+                      f"({float(arrays[hi][bad[0]])!r} <= {float(arrays[lo][bad[0]])!r})")
+
+    if expected_shapes is not None:
+        if isinstance(expected_shapes, dict):
+            want = {k: tuple(v) for k, v in expected_shapes.items()}
+        else:
+            n_in, H, n_out = (int(v) for v in expected_shapes)
+            want = {"W1": (H, n_in), "W2": (n_out, H)}
+        for name, shape in want.items():
+            if name not in arrays:
+                raise ValueError(f"expected_shapes names unknown array {name!r}")
+            if arrays[name].shape != shape:
+                fail(npz, f"array '{name}' has shape {arrays[name].shape}, expected {shape}")
+
+    try:
+        doc = json.loads(js.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        fail(js, f"invalid JSON ({_one_line(exc)})")
+    if not isinstance(doc, dict) or doc.get("format") != FILE_FORMAT:
+        fail(js, f"not a {FILE_FORMAT} metadata file (missing or wrong 'format')")
+    if doc.get("version") != FILE_VERSION:
+        fail(js, f"unsupported version {doc.get('version')!r} (expected {FILE_VERSION})")
+    shapes = doc.get("arrays")
+    if not isinstance(shapes, dict):
+        fail(js, "missing 'arrays' (the array shapes)")
+    for name in ARRAY_NAMES:
+        rec = shapes.get(name)
+        if not isinstance(rec, list) or tuple(rec) != arrays[name].shape:
+            fail(js, f"shape of '{name}' recorded as {rec!r} but the .npz holds "
+                     f"{list(arrays[name].shape)}")
+    metadata = doc.get("metadata", {})
+    if not isinstance(metadata, dict):
+        fail(js, "'metadata' must be a JSON object")
+    return FFNN(**{n: arrays[n].astype(np.float64) for n in ARRAY_NAMES}), metadata
