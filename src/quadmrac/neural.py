@@ -377,16 +377,16 @@ def train_lm(X, Y, n_hidden: int = 10, seed=0, split=(0.7, 0.15, 0.15), max_epoc
 
     X (N, n_in), Y (N, n_out) or (N,). ``seed`` (int or Generator) drives, in this order, the
     random train/validation/test division (:func:`divide_rand`) and the initial weights
-    (:func:`init_ffnn`); the result is bitwise reproducible for a seed. The mapminmax ranges
+    (:func:`init_ffnn`); the result is bitwise reproducible for a seed on one machine and
+    BLAS thread count (a different thread count may change the last bits of J^T J). The mapminmax ranges
     come from all of X and Y (MATLAB configures them on the whole data set).
 
     Each epoch solves ``(J^T J + mu I) dx = J^T e`` on the training set (e = target - output,
     J = d output / d theta); the step is accepted if the training MSE decreases, then
     ``mu *= mu_dec`` (not below 1e-20); otherwise ``mu *= mu_inc`` and the step is retried,
-    up to ``mu_max``. Stopping, checked before each epoch in MATLAB's order: training MSE (in
-    performance units)
-    <= goal ("goal"), ``max_epochs`` ("max_epochs"), gradient <= min_grad ("min_grad"),
-    mu >= mu_max ("mu_max"), and the validation MSE not having improved for ``max_fail``
+    up to ``mu_max``. Stopping, checked before each epoch in MATLAB's order: training MSE
+    (performance units) <= goal ("goal"), ``max_epochs`` ("max_epochs"), gradient <= min_grad
+    ("min_grad"), mu >= mu_max ("mu_max"), and the validation MSE not having improved for ``max_fail``
     consecutive epochs ("validation_stop"; an epoch with an equal MSE does not count).
     The returned net has the weights of the best-validation epoch (the last epoch if there is
     no validation set).
