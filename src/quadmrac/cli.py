@@ -37,6 +37,41 @@ def info(as_json: bool, model: str) -> None:
     click.echo(json.dumps(d, indent=2) if as_json else info_text(d))
 
 
+@cli.command()
+@click.option("--scenario", required=True, help="A shipped scenario name or a path to a TOML file.")
+@click.option("--controller", required=True, help="Controller stack (see `quadmrac controllers`).")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--duration", type=float, default=None, help="Override the flight duration [s].")
+@click.option("--seed", type=int, default=None, help="Override the scenario's seed.")
+@click.option("--no-figures", is_flag=True, help="Skip the figures (faster).")
+def fly(scenario, controller, out, duration, seed, no_figures) -> None:
+    """Fly one scenario with one controller; write metrics.json, flight.csv and figures."""
+    from .fly import fly as run, summary
+
+    m = run(scenario, controller, out, duration=duration, seed=seed, figures=not no_figures)
+    click.echo(summary(m))
+    click.echo(f"  wrote {out}/metrics.json, {out}/flight.csv" + ("" if no_figures else f", {out}/figures/"))
+
+
+@cli.command()
+def scenarios() -> None:
+    """List the shipped scenarios."""
+    from .scenario import load_scenario, scenario_names
+
+    for name in scenario_names():
+        sc = load_scenario(name)
+        click.echo(f"{name:<22} {sc.duration:7.1f} s  {sc.description}")
+
+
+@cli.command()
+def controllers() -> None:
+    """List the controller stacks."""
+    from .control.stack import STACKS
+
+    for name, info in STACKS.items():
+        click.echo(f"{name:<16} {info.description}")
+
+
 def main(argv=None) -> None:
     try:
         cli.main(args=argv, prog_name="quadmrac", standalone_mode=False)

@@ -59,7 +59,7 @@ def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
     k_end = n_steps
     xm_now = np.empty(3)
     qm_now = np.empty(3)
-    for k in range(n_steps):
+    for k in range(n_steps + 1):  # the last pass only logs the final state
         due = False
         if k % log_every == 0:  # reference-model outputs at t, before the laws advance them
             for a in range(3):
@@ -73,7 +73,7 @@ def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
         if k % att_every == 0:
             stacks.attitude_update(att_law, att_cfg, att_st, x, q_d, v, u)
             due = True
-        p = p_sched[k] if n_sched > 1 else p_sched[0]
+        p = p_sched[min(k, n_sched - 1)]
         if due:
             rotor_speeds_from_controls(u, p_nom, w)
         if k % log_every == 0:
@@ -93,6 +93,8 @@ def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
                 log_uapp[i, c] = f * uapp[c]
             log_w[i] = w
             n_log += 1
+        if k == n_steps:
+            break
         vz_before = x[5]
         _rk4_step(x, w, p, dt, force[k], torque[k], xn)
         finite = True
@@ -152,9 +154,10 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
         p_sched = np.ascontiguousarray(scenario.uncertainty.params_at(p0, t_steps))
     else:
         p_sched = p0[None, :].copy()
-    if scenario.disturbance is not None:
-        force = np.ascontiguousarray(scenario.disturbance.force(t_steps), dtype=float)
-        torque = np.ascontiguousarray(scenario.disturbance.torque(t_steps), dtype=float)
+    dist = scenario.disturbance
+    if dist is not None:
+        force = np.ascontiguousarray(dist.force(t_steps), dtype=float)
+        torque = np.ascontiguousarray(dist.torque(t_steps), dtype=float)
     else:
         force = np.zeros((n_steps, 3))
         torque = np.zeros((n_steps, 3))
@@ -178,7 +181,6 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
     wall = time.perf_counter() - wall0
 
     sl = slice(0, n_filled)
-    idx = np.arange(n_filled) * log_every
     names = stacks.adaptive_names(controller)
     adapt = logs["log_adapt"][sl]
     cols = []
@@ -190,7 +192,9 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
         t=t_log[sl], state=logs["log_x"][sl], pos_des=ref_log.pos[sl], vel_des=ref_log.vel[sl],
         yaw_des=ref_log.yaw[sl], pos_ref=logs["log_posref"][sl], q_des=logs["log_qd"][sl],
         q_ref=logs["log_qref"][sl], u_cmd=logs["log_ucmd"][sl], u_applied=logs["log_uapp"][sl],
-        rotor_speeds=logs["log_w"][sl], force_dist=force[idx], torque_dist=torque[idx],
+        rotor_speeds=logs["log_w"][sl],
+        force_dist=dist.force(t_log[sl]) if dist is not None else np.zeros((n_filled, 3)),
+        torque_dist=dist.torque(t_log[sl]) if dist is not None else np.zeros((n_filled, 3)),
         adaptive=adapt[:, cols], adaptive_names=names, scenario=scenario.name,
         controller=controller, duration_s=duration, max_control=params.max_control,
         diverged=status != 0, diverged_time=(k_end * dt if status else None),

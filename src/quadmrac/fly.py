@@ -1,0 +1,84 @@
+"""One flight end to end: scenario -> simulate -> metrics.json, flight.csv, figures.
+
+The output folder is built in a temporary sibling folder and renamed into place at the end,
+so a failed or interrupted run leaves no partial output directory behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from .control.stack import stack_info
+from .flightlog import FlightLog
+from .metrics import flight_metrics, save_metrics
+from .scenario import Scenario, load_scenario
+from .simulate import simulate
+
+
+def prepare(scenario: str, controller: str, duration: float | None = None,
+            seed: int | None = None) -> Scenario:
+    """Load and check everything a flight needs before anything is written."""
+    stack_info(controller)
+    sc = load_scenario(scenario)
+    changes = {}
+    if duration is not None:
+        if not (duration > 0 and duration < float("inf")):
+            raise ValueError(f"--duration must be a finite number > 0, got {duration!r}")
+        changes["duration"] = float(duration)
+    if seed is not None:
+        if seed < 0:
+            raise ValueError(f"--seed must be an integer >= 0, got {seed!r}")
+        changes["seed"] = int(seed)
+    return sc.with_(**changes) if changes else sc
+
+
+def write_outputs(log: FlightLog, metrics: dict, out: Path, figures: bool = True) -> None:
+    save_metrics(out / "metrics.json", metrics)
+    log.to_csv(out / "flight.csv")
+    if figures:
+        from .plots import save_flight_figures
+
+        save_flight_figures(log, out / "figures")
+
+
+def fly(scenario: str, controller: str, out, duration: float | None = None,
+        seed: int | None = None, figures: bool = True) -> dict:
+    """Fly and write ``out``/{metrics.json, flight.csv, figures/}; returns the metrics."""
+    sc = prepare(scenario, controller, duration, seed)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out '{out}' exists and is not a directory")
+    log = simulate(sc, controller)
+    metrics = flight_metrics(log, sc.params.w_max)
+    parent = out.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=parent))
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o777 & ~mask)
+    try:
+        (tmp / "figures").mkdir()
+        write_outputs(log, metrics, tmp, figures)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return metrics
+
+
+def summary(m: dict) -> str:
+    status = (f"DIVERGED at {m['diverged_time_s']:.2f} s: {m['diverged_reason']}"
+              if m["diverged"] else "completed")
+    return "\n".join([
+        f"{m['scenario']} / {m['controller']}: {status}, {m['flown_s']:.1f} s flown in "
+        f"{m['wall_s']:.2f} s wall",
+        f"  position RMSE {m['rmse_position_m']:.4f} m (vs desired), "
+        f"{m['rmse_model_following_m']:.4f} m (vs reference model), max {m['max_position_error_m']:.4f} m",
+        f"  attitude RMSE {m['rmse_attitude']:.4f}, saturation {100 * m['saturation_fraction']:.1f} %",
+        "  peak U " + ", ".join(f"{p:.3f}" for p in m["peak_control"]) + " (N, N m)",
+    ])

@@ -1,0 +1,101 @@
+"""`quadmrac fly`, `scenarios`, `controllers`: outputs, and bad input -> one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from quadmrac.flightlog import ARRAY_COLUMNS
+
+METRIC_KEYS = {"scenario", "controller", "diverged", "diverged_reason", "duration_s", "wall_s",
+               "rmse_position_m", "rmse_xyz_m", "max_position_error_m", "rmse_model_following_m",
+               "iae_position", "itae_position", "rmse_attitude", "control_energy",
+               "control_total_variation", "peak_control", "saturation_fraction"}
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-c", "from quadmrac.cli import main; main()", *args],
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_fly_writes_metrics_log_and_figures(tmp_path):
+    out = tmp_path / "flight"
+    r = run("fly", "--scenario", "helical", "--controller", "mrac", "--out", str(out),
+            "--duration", "6")
+    assert r.returncode == 0, r.stderr
+    assert "helical / mrac: completed" in r.stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert METRIC_KEYS <= set(m)
+    assert m["scenario"] == "helical" and m["controller"] == "mrac" and m["duration_s"] == 6.0
+    assert len(m["rmse_xyz_m"]) == 3 and len(m["control_energy"]) == 4
+    assert 0.0 < m["rmse_position_m"] < 3.0
+    df = pd.read_csv(out / "flight.csv")
+    assert len(df) == 301  # 6 s at 50 Hz, both ends
+    assert df["t"].iloc[-1] == pytest.approx(6.0)
+    for cols in ARRAY_COLUMNS.values():
+        assert set(cols) <= set(df.columns)
+    assert "adapt_x_kr" in df.columns
+    assert df["x_des"].iloc[0] == pytest.approx(1.0)  # helical x = cos t
+    pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert pngs == ["3d_path.png", "control.png", "position.png", "position_error.png",
+                    "quaternion.png"]
+
+
+def test_listing_commands():
+    r = run("scenarios")
+    assert r.returncode == 0
+    names = [line.split()[0] for line in r.stdout.splitlines()]
+    assert names == ["helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow"]
+    r = run("controllers")
+    assert r.returncode == 0 and r.stdout.split()[0] == "lqr"
+
+
+BAD_FILES = {
+    "syntax.toml": ("[trajectory\nname = 'helical'\n", "syntax.toml"),
+    "unknown_key.toml": ("colour = 'red'\n[trajectory]\nname = 'helical'\n", "colour"),
+    "wrong_type.toml": ("duration = 'long'\n[trajectory]\nname = 'helical'\n", "duration"),
+    "negative_dt.toml": ("duration = 5\n[trajectory]\nname = 'helical'\n[plant]\ndt = -0.001\n",
+                         "plant.dt"),
+    "nan.toml": ("duration = nan\n[trajectory]\nname = 'helical'\n", "duration"),
+    "unknown_traj.toml": ("duration = 5\n[trajectory]\nname = 'spiral'\n", "trajectory.name"),
+    "bad_model.toml": ("duration = 5\n[trajectory]\nname = 'helical'\n[plant]\nmodel = 'toy'\n",
+                       "plant.model"),
+    "bad_axis.toml": ("duration = 5\n[trajectory]\nname = 'helical'\n[[disturbance.components]]\n"
+                      "type = 'sine'\namplitude = 1.0\nfrequency_rad_s = 3.0\naxes = ['w']\n",
+                      "disturbance.components[0].axes"),
+}
+
+
+@pytest.mark.parametrize("fname", sorted(BAD_FILES))
+def test_bad_scenario_files_exit_2_with_one_line_and_no_output(tmp_path, fname):
+    text, needle = BAD_FILES[fname]
+    path = tmp_path / fname
+    path.write_text(text)
+    out = tmp_path / "out"
+    r = run("fly", "--scenario", str(path), "--controller", "lqr", "--out", str(out))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == [fname]  # no temporary leftovers
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--scenario", "helical", "--controller", "pid"], "unknown controller 'pid'"),
+    (["--scenario", "nosuch", "--controller", "lqr"], "nosuch"),
+    (["--scenario", "helical", "--controller", "lqr", "--duration", "-1"], "--duration"),
+    (["--scenario", "helical", "--controller", "lqr", "--duration", "nan"], "--duration"),
+    (["--scenario", "/no/such/file.toml", "--controller", "lqr"], "file.toml"),
+])
+def test_bad_arguments_exit_2(tmp_path, args, needle):
+    out = tmp_path / "out"
+    r = run("fly", *args, "--out", str(out))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not out.exists()
