@@ -38,6 +38,12 @@ def test_conversion_round_trip_through_plant_thrust(uv, yaw, z):
     assert abs(q_tilt[3]) < 1e-12
 
 
+def test_conversion_wraps_heading():
+    _, q_a = conversion((0.3, 0.1, 0.0), 4.0, 5.0, P)
+    _, q_b = conversion((0.3, 0.1, 0.0), 4.0 - 2 * np.pi, 5.0, P)
+    assert q_a[0] > 0 and np.allclose(q_a, q_b, atol=1e-12)
+
+
 def test_conversion_limits_tilt_and_keeps_thrust_upward():
     u1, q_d = conversion((100.0, 0.0, 0.0), 0.0, 5.0, P)
     tilt = np.arccos(Q.rotation_matrix(q_d)[2, 2])
@@ -50,10 +56,19 @@ def test_body_moments_invert_quaternion_rate_map():
     rng = np.random.default_rng(3)
     for _ in range(20):
         q = Q.normalize(np.r_[1.0, 0.4 * rng.standard_normal(3)])
-        v = rng.standard_normal(3)
-        u = body_moments(q, v, np.empty(3))
+        v = 0.05 * rng.standard_normal(3)  # small enough that no rotor limit is hit
+        u = body_moments(q, v, P.to_array(), np.empty(3))
         g = q[0] * np.eye(3) + np.array([[0, -q[3], q[2]], [q[3], 0, -q[1]], [-q[2], q[1], 0]])
-        assert np.allclose(g @ u, v, atol=1e-12)
+        j = np.diag([P.Jxx, P.Jyy, P.Jzz])
+        assert np.allclose(g @ np.linalg.solve(j, u), np.linalg.solve(j, v), atol=1e-9)
+        # at zero body rates the plant's q_vec'' is then exactly J^-1 V / 2 (eq. 27 per axis)
+        plant = Quadrotor(drag=False)
+        x = hover_state((0, 0, 5))
+        x[6:10] = q
+        w = plant.allocate(np.r_[P.m * P.g, u])
+        w_dot = plant.derivative(x, w)[10:13]
+        qdd = 0.5 * g @ w_dot
+        assert np.allclose(qdd, 0.5 * v / np.diag(j), rtol=1e-6, atol=1e-9)
 
 
 def _scenario(traj, x0, duration, **kw):

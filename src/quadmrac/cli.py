@@ -44,13 +44,77 @@ def info(as_json: bool, model: str) -> None:
 @click.option("--duration", type=float, default=None, help="Override the flight duration [s].")
 @click.option("--seed", type=int, default=None, help="Override the scenario's seed.")
 @click.option("--no-figures", is_flag=True, help="Skip the figures (faster).")
-def fly(scenario, controller, out, duration, seed, no_figures) -> None:
+@click.option("--weights", type=click.Path(), default=None,
+              help="Folder of trained networks for the nnmrac-* stacks (default: shipped).")
+def fly(scenario, controller, out, duration, seed, no_figures, weights) -> None:
     """Fly one scenario with one controller; write metrics.json, flight.csv and figures."""
     from .fly import fly as run, summary
 
-    m = run(scenario, controller, out, duration=duration, seed=seed, figures=not no_figures)
+    m = run(scenario, controller, out, duration=duration, seed=seed, figures=not no_figures,
+            weights=weights)
     click.echo(summary(m))
     click.echo(f"  wrote {out}/metrics.json, {out}/flight.csv" + ("" if no_figures else f", {out}/figures/"))
+
+
+@cli.command()
+@click.option("--out", type=click.Path(file_okay=False), default="trained-weights",
+              show_default=True, help="Folder for the networks (.npz + .json) and figures.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--no-figures", is_flag=True)
+def train(out, seed, no_figures) -> None:
+    """Regenerate every network: FFNN-MRAC position and the RNN-STR attitude networks."""
+    from tqdm import tqdm
+
+    from .training import N_EXCITATION_FLIGHTS, train_all
+
+    if seed < 0:
+        raise UsageError(f"--seed must be an integer >= 0, got {seed}")
+    with tqdm(total=N_EXCITATION_FLIGHTS + 3, desc="training", unit="step") as bar:
+        summary = train_all(out, seed=seed, progress=bar.update, figures=not no_figures)
+    click.echo(f"{'network':<22} {'train MSE':>11} {'val MSE':>11} {'test MSE':>11}  extra")
+    for name, meta in summary.items():
+        mse = meta.get("mse") or {}
+        tr = mse.get("train", meta.get("plant_train_mse"))
+        va = mse.get("val", meta.get("plant_val_mse"))
+        te = mse.get("test", meta.get("plant_test_mse"))
+        extra = ""
+        if "test_rmse_true" in meta:
+            extra = f"tracking RMSE vs eq. 53, true eq. 27 in the loop: {meta['test_rmse_true']:.4g}"
+        fmt = lambda v: f"{v:11.3e}" if isinstance(v, (int, float)) else f"{'-':>11}"
+        click.echo(f"{name:<22} {fmt(tr)} {fmt(va)} {fmt(te)}  {extra}")
+    click.echo(f"wrote {out}/")
+
+
+@cli.command()
+@click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
+@click.option("--quick", is_flag=True, help=f"Shortened flights (8 s each), a smoke check.")
+@click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("--weights", type=click.Path(), default=None,
+              help="Folder of trained networks (default: shipped).")
+def reproduce(out, quick, jobs, weights) -> None:
+    """The paper's experiments: 5 scenarios x 4 controllers -> metrics, figures, claims, report."""
+    from tqdm import tqdm
+
+    from .experiments import CONTROLLERS, SCENARIOS, reproduce as run
+
+    if jobs is not None and jobs < 1:
+        raise UsageError(f"--jobs must be an integer >= 1, got {jobs}")
+    cmd = "quadmrac " + " ".join(sys.argv[1:]) if sys.argv[1:] else "quadmrac reproduce"
+    with tqdm(total=len(SCENARIOS) * len(CONTROLLERS), desc="flights", unit="flight") as bar:
+        res = run(out, quick=quick, jobs=jobs, weights=weights, progress=bar.update, command=cmd)
+    click.echo(f"{'scenario':<22}" + "".join(f"{c:>16}" for c in CONTROLLERS)
+               + "   (position RMSE vs desired [m])")
+    for s in SCENARIOS:
+        vals = {r["controller"]: r for r in res["rows"] if r["scenario"] == s}
+        cells = []
+        for c in CONTROLLERS:
+            r = vals[c]
+            cells.append(f"{'DIVERGED':>16}" if r["diverged"] else f"{r['rmse_position_m']:16.4f}")
+        click.echo(f"{s:<22}" + "".join(cells))
+    click.echo("")
+    for c in res["claims"]:
+        click.echo(f"{c['id']}: {c['verdict']:<14} {c['claim']}")
+    click.echo(f"wrote {out}/ (report.html, claims.md, metrics.csv, figures/) in {res['wall_s']:.1f} s")
 
 
 @cli.command()

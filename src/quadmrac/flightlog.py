@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -136,3 +138,39 @@ def atomic_write_bytes(path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def check_output_dir(out, marker: str) -> Path:
+    """Refuse an --out that we must not replace: a file, the working folder or one above it,
+    or a non-empty folder that is not an earlier output of ours (it has no ``marker`` file)."""
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise ValueError(f"--out '{out}' exists and is not a directory")
+        here = Path.cwd().resolve()
+        if out.resolve() == here or out.resolve() in here.parents:
+            raise ValueError(f"--out '{out}' is the working folder or contains it; give a new folder")
+        if any(out.iterdir()) and not (out / marker).exists():
+            raise ValueError(f"--out '{out}' exists, is not empty and is not a quadmrac output "
+                             f"(no {marker}); give a new folder or remove it")
+    return out
+
+
+def new_output_dir(out: Path) -> Path:
+    """A temporary sibling folder of ``out`` (usual permissions) to build the output in."""
+    parent = out.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=parent))
+    os.chmod(tmp, 0o777 & ~_umask())
+    return tmp
+
+
+def publish_output_dir(tmp: Path, out: Path) -> None:
+    """Put the finished ``tmp`` folder in place of ``out`` (an earlier output is replaced)."""
+    if out.exists():
+        old = out.with_name(f".{out.name}-old-{os.getpid()}")
+        os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)

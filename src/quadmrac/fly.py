@@ -6,22 +6,25 @@ so a failed or interrupted run leaves no partial output directory behind.
 
 from __future__ import annotations
 
-import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from .control.stack import stack_info
-from .flightlog import FlightLog
+from .flightlog import FlightLog, check_output_dir, new_output_dir, publish_output_dir
 from .metrics import flight_metrics, save_metrics
 from .scenario import Scenario, load_scenario
 from .simulate import simulate
 
 
 def prepare(scenario: str, controller: str, duration: float | None = None,
-            seed: int | None = None) -> Scenario:
+            seed: int | None = None, weights=None):
     """Load and check everything a flight needs before anything is written."""
-    stack_info(controller)
+    info = stack_info(controller)
+    nets = None
+    if info.neural:
+        from .weights import load_weights
+
+        nets = load_weights(weights)
     sc = load_scenario(scenario)
     changes = {}
     if duration is not None:
@@ -32,7 +35,7 @@ def prepare(scenario: str, controller: str, duration: float | None = None,
         if seed < 0:
             raise ValueError(f"--seed must be an integer >= 0, got {seed!r}")
         changes["seed"] = int(seed)
-    return sc.with_(**changes) if changes else sc
+    return (sc.with_(**changes) if changes else sc), nets
 
 
 def write_outputs(log: FlightLog, metrics: dict, out: Path, figures: bool = True) -> None:
@@ -45,26 +48,16 @@ def write_outputs(log: FlightLog, metrics: dict, out: Path, figures: bool = True
 
 
 def fly(scenario: str, controller: str, out, duration: float | None = None,
-        seed: int | None = None, figures: bool = True) -> dict:
+        seed: int | None = None, figures: bool = True, weights=None) -> dict:
     """Fly and write ``out``/{metrics.json, flight.csv, figures/}; returns the metrics."""
-    sc = prepare(scenario, controller, duration, seed)
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out '{out}' exists and is not a directory")
-    log = simulate(sc, controller)
+    sc, nets = prepare(scenario, controller, duration, seed, weights)
+    out = check_output_dir(out, "metrics.json")
+    log = simulate(sc, controller, weights=nets)
     metrics = flight_metrics(log, sc.params.w_max)
-    parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=parent))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)
+    tmp = new_output_dir(out)
     try:
-        (tmp / "figures").mkdir()
         write_outputs(log, metrics, tmp, figures)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
+        publish_output_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

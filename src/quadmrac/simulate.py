@@ -24,7 +24,9 @@ import time
 import numpy as np
 from numba import njit
 
+from .control import nnmrac
 from .control import stack as stacks
+from .control.conversion import convert
 from .flightlog import FlightLog
 from .params import N_PARAMS, QuadrotorParams
 from .plant import N_STATE, _rk4_step, controls_from_rotor_speeds, ground_effect_factor
@@ -39,7 +41,9 @@ DIVERGENCE_REASONS = ("", "non-finite state", "attitude flip (body z below the h
 
 
 @njit(cache=True)
-def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
+def _fly(pos_law, att_law, online, p_nom, pos_cfg, pos_st, att_cfg, att_st,
+         pW1, pb1, pW2, pb2, pxmin, pxmax, pymin, pymax, lr,
+         aW1, ab1, aW2, ab2, axmin, axmax, aymin, aymax, att_mem, u_lim,
          x0, dt, n_steps, pos_every, att_every, log_every,
          ref_pd, ref_vd, ref_yaw, log_pd,
          p_sched, force, torque,
@@ -54,6 +58,9 @@ def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
     w = np.zeros(4)
     uapp = np.empty(4)
     n_sched = p_sched.shape[0]
+    xin = np.zeros(pW1.shape[1])
+    yout = np.zeros(pW2.shape[0])
+    err = np.zeros(pW2.shape[0])
     n_log = 0
     status = 0
     k_end = n_steps
@@ -67,11 +74,21 @@ def _fly(pos_law, att_law, p_nom, pos_cfg, pos_st, att_cfg, att_st,
                 qm_now[a] = att_st[a, 0]
         if k % pos_every == 0:
             j = k // pos_every
-            u[0] = stacks.position_update(pos_law, p_nom, pos_cfg, pos_st, x, ref_pd[j],
-                                          ref_vd[j], ref_yaw[j], uv, q_d)
+            if pos_law == stacks.LAW_NN:
+                nnmrac.nn_position_update(online, pos_cfg, pos_st, pW1, pb1, pW2, pb2, pxmin,
+                                          pxmax, pymin, pymax, lr, x, ref_pd[j], ref_vd[j], uv,
+                                          xin, yout, err)
+                u[0] = convert(uv, ref_yaw[j], x[2], p_nom, q_d)
+            else:
+                u[0] = stacks.position_update(pos_law, p_nom, pos_cfg, pos_st, x, ref_pd[j],
+                                              ref_vd[j], ref_yaw[j], uv, q_d)
             due = True
         if k % att_every == 0:
-            stacks.attitude_update(att_law, att_cfg, att_st, x, q_d, v, u)
+            if att_law == stacks.LAW_RNNSTR:
+                stacks.rnnstr_attitude_update(p_nom, att_cfg, att_st, att_mem, aW1, ab1, aW2, ab2,
+                                              axmin, axmax, aymin, aymax, u_lim, x, q_d, v, u)
+            else:
+                stacks.attitude_update(att_law, p_nom, att_cfg, att_st, x, q_d, v, u)
             due = True
         p = p_sched[min(k, n_sched - 1)]
         if due:
@@ -128,8 +145,13 @@ def _ticks(period: float, dt: float, what: str) -> int:
     return n
 
 
-def simulate(scenario, controller: str, duration: float | None = None) -> FlightLog:
-    """Fly ``scenario`` with the controller stack named ``controller``; return its FlightLog."""
+def simulate(scenario, controller: str, duration: float | None = None,
+             weights=None) -> FlightLog:
+    """Fly ``scenario`` with the controller stack named ``controller``; return its FlightLog.
+
+    ``weights`` (neural stacks only): a folder of trained networks, or the dict that
+    :func:`quadmrac.weights.load_weights` returns; default: the networks shipped in the package.
+    """
     info = stacks.stack_info(controller)
     duration = float(scenario.duration if duration is None else duration)
     if not (np.isfinite(duration) and duration > 0):
@@ -137,7 +159,15 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
     dt = float(scenario.dt)
     params: QuadrotorParams = scenario.params
     pos_every = _ticks(1.0 / scenario.position_rate_hz, dt, "position-law")
-    att_every = _ticks(1.0 / scenario.attitude_rate_hz, dt, "attitude-law")
+    att_period = 1.0 / scenario.attitude_rate_hz
+    nets = None
+    if info.neural:
+        from .weights import load_weights
+
+        nets = weights if isinstance(weights, dict) else load_weights(weights)
+        if info.attitude_law == stacks.LAW_RNNSTR:
+            att_period = nets["attitude_sample_time"]  # the networks' own sample time
+    att_every = _ticks(att_period, dt, "attitude-law")
     log_every = _ticks(1.0 / scenario.log_rate_hz, dt, "log")
     if log_every % pos_every:
         raise ValueError("the log period must be a whole multiple of the position-law period")
@@ -163,7 +193,7 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
         torque = np.zeros((n_steps, 3))
 
     x0 = np.asarray(scenario.initial_state, dtype=float).copy()
-    arrays = stacks.build(controller, params, pos_every * dt, att_every * dt, x0)
+    arrays = stacks.build(controller, params, pos_every * dt, att_every * dt, x0, nets)
     n_log = t_log.size
     logs = {
         "log_x": np.zeros((n_log, N_STATE)), "log_posref": np.zeros((n_log, 3)),
@@ -173,8 +203,10 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
     }
     wall0 = time.perf_counter()
     n_filled, status, k_end = _fly(
-        info.position_law, info.attitude_law, arrays["p_nom"], arrays["pos_cfg"],
-        arrays["pos_st"], arrays["att_cfg"], arrays["att_st"], x0, dt, n_steps, pos_every,
+        info.position_law, info.attitude_law, info.online, arrays["p_nom"], arrays["pos_cfg"],
+        arrays["pos_st"], arrays["att_cfg"], arrays["att_st"], *arrays["pos_net"],
+        arrays["lr"], *arrays["att_nets"], arrays["att_mem"], arrays["u_lim"],
+        x0, dt, n_steps, pos_every,
         att_every, log_every, np.ascontiguousarray(ref.pos), np.ascontiguousarray(ref.vel),
         np.ascontiguousarray(ref.yaw), np.ascontiguousarray(ref_log.pos), p_sched, force,
         torque, **logs)
@@ -184,7 +216,7 @@ def simulate(scenario, controller: str, duration: float | None = None) -> Flight
     names = stacks.adaptive_names(controller)
     adapt = logs["log_adapt"][sl]
     cols = []
-    if info.position_law == stacks.LAW_MRAC:
+    if info.position_law in (stacks.LAW_MRAC, stacks.LAW_NN):
         cols += list(range(3 * NA))
     if info.attitude_law == stacks.LAW_MRAC:
         cols += list(range(3 * NA, 6 * NA))

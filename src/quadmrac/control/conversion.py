@@ -13,7 +13,10 @@ turns e_z onto n = F/|F| (shortest arc) followed by the heading psi_d about body
 Its components are q0 = a cos(psi/2), q3 = a sin(psi/2) with a = sqrt((1 + n_z)/2), which is
 eq. 48 for q0^2 + q3^2 and tends to the paper's eq. 45 (q3 = sin(psi/2)) as the tilt goes to
 zero; q1, q2 solve eq. 49 with the signs of our convention. The paper's literal eq. 45-52 is
-not a unit quaternion whenever the tilt and the yaw are both non-zero; this form always is.
+unit as long as eq. 48's radicand is >= 0, but it is exact for the transposed rotation (its
+thrust tilts the wrong way in a physical convention) and its radicand turns negative for
+headings near +-180 deg with tilt; this form has neither problem. psi_d is wrapped into
+(-pi, pi] so that q0 >= 0, the sign the attitude laws use for the measured quaternion.
 
 Two limits the paper does not state keep the cascade safe (docs/paper-map.md):
 - a downward total force (Uz + m g <= 0) has no upright solution: the vertical component is
@@ -29,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..params import P_G, P_M, QuadrotorParams
+from ..params import P_G, P_JXX, P_JYY, P_JZZ, P_M, QuadrotorParams
 from ..plant import ground_effect_factor
 
 MIN_THRUST_FRACTION = 0.1
@@ -55,6 +58,7 @@ def convert(uv, yaw, z, p, q_out):
     a = np.sqrt(0.5 * (1.0 + nz))
     t1 = -ny / (2.0 * a)
     t2 = nx / (2.0 * a)
+    yaw = yaw - 2.0 * np.pi * np.floor((yaw + np.pi) / (2.0 * np.pi))  # wrap to [-pi, pi)
     c, s = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
     # q_tilt (x) q_yaw with q_tilt = [a, t1, t2, 0], q_yaw = [c, 0, 0, s]
     q_out[0] = a * c
@@ -73,20 +77,24 @@ def conversion(uv, yaw: float, z: float, params: QuadrotorParams | None = None):
 
 
 @njit(cache=True)
-def body_moments(q, v, out):
-    """Body moments U = G(q)^-1 V with G = q0 I + [q_v]x, so that q_vec'' follows eq. 27.
+def body_moments(q, v, p, out):
+    """Body moments U = J G(q)^-1 J^-1 V (G = q0 I + [q_v]x), so that q_vec'' follows eq. 27.
 
     Eq. 27 models each vector component q_i as driven by its own moment V_i, which holds at
-    q = identity (G = I, U = V). Since q_vec' = 1/2 G(q) w, applying U = G^-1 V keeps that
-    per-axis form away from the identity (e.g. at the helical path's yaw of -0.5 rad).
-    G^-1 = q0 I + q_v q_v^T / q0 - [q_v]x for a unit quaternion with q0 > 0.
+    q = identity (G = I, U = V). Since q_vec' = 1/2 G(q) w and J w' = U - Ca w, the moments
+    U = J G^-1 J^-1 V give q_vec'' = 1/2 J^-1 V - (rate terms) exactly at zero body rates,
+    away from the identity too (e.g. at the helical path's yaw of -0.5 rad); the rate terms
+    (drag, G') are left to the feedback. G^-1 = q0 I + q_v q_v^T / q0 - [q_v]x for a unit
+    quaternion with q0 > 0.
     """
+    jx, jy, jz = p[P_JXX], p[P_JYY], p[P_JZZ]
+    w0, w1, w2 = v[0] / jx, v[1] / jy, v[2] / jz
     q0, a, b, c = q[0], q[1], q[2], q[3]
     if q0 < 1e-6:
         q0 = 1e-6
-    dot = (a * v[0] + b * v[1] + c * v[2]) / q0
-    # [q_v]x v = (b v2 - c v1, c v0 - a v2, a v1 - b v0)
-    out[0] = q0 * v[0] + a * dot - (b * v[2] - c * v[1])
-    out[1] = q0 * v[1] + b * dot - (c * v[0] - a * v[2])
-    out[2] = q0 * v[2] + c * dot - (a * v[1] - b * v[0])
+    dot = (a * w0 + b * w1 + c * w2) / q0
+    # [q_v]x w = (b w2 - c w1, c w0 - a w2, a w1 - b w0)
+    out[0] = jx * (q0 * w0 + a * dot - (b * w2 - c * w1))
+    out[1] = jy * (q0 * w1 + b * dot - (c * w0 - a * w2))
+    out[2] = jz * (q0 * w2 + c * dot - (a * w1 - b * w0))
     return out

@@ -6,7 +6,7 @@ attitude law, each a compiled kernel working on plain arrays:
     position law (x, y, z)   -> virtual inputs [Ux, Uy, Uz]            (eq. 23)
     conversion (eq. 44-52)   -> U1, q_d
     attitude law (q1, q2, q3)-> virtual moments V                      (eq. 27)
-    body_moments             -> [U2, U3, U4] = G(q)^-1 V
+    body_moments             -> [U2, U3, U4] = J G(q)^-1 J^-1 V
 
 Every stack runs both reference models (eq. 38 on x, y, z with the desired position as
 command; eq. 53 on q1, q2, q3 with q_d as command) so that model-following errors are
@@ -25,11 +25,17 @@ import numpy as np
 from numba import njit
 
 from ..params import QuadrotorParams
-from . import lqr, mrac
+from . import lqr, mrac, nnmrac
 from .conversion import body_moments, convert
 from .reference import ATTITUDE_MODEL, POSITION_MODEL
+try:  # TEMPORARY while control/rnnstr.py is being written
+    from .rnnstr import rnnstr_step
+except ImportError:  # pragma: no cover
+    @njit(cache=False)
+    def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev, u_lim):
+        return 0.0
 
-LAW_LQR, LAW_MRAC = 0, 1
+LAW_LQR, LAW_MRAC, LAW_NN, LAW_RNNSTR = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,11 @@ class StackInfo:
     position_law: int
     attitude_law: int
     description: str
+    online: bool = False
+
+    @property
+    def neural(self) -> bool:
+        return self.position_law == LAW_NN or self.attitude_law == LAW_RNNSTR
 
 
 STACKS = {
@@ -45,6 +56,11 @@ STACKS = {
                      "LQR position and attitude laws (eq. 56-69), Q = I, R = 1"),
     "mrac": StackInfo("mrac", LAW_MRAC, LAW_MRAC,
                       "conventional MRAC (eq. 31-41) on x, y, z and q1, q2, q3, LQR k_x"),
+    "nnmrac-offline": StackInfo("nnmrac-offline", LAW_NN, LAW_RNNSTR,
+                                "FFNN-MRAC position (offline-trained, frozen) + RNN-STR attitude"),
+    "nnmrac-online": StackInfo("nnmrac-online", LAW_NN, LAW_RNNSTR,
+                               "FFNN-MRAC position updated online (eq. 54-55) + RNN-STR attitude",
+                               online=True),
 }
 
 
@@ -62,17 +78,25 @@ def stack_info(name: str) -> StackInfo:
 def adaptive_names(name: str) -> list[str]:
     info = stack_info(name)
     names = []
-    if info.position_law == LAW_MRAC:
+    if info.position_law in (LAW_MRAC, LAW_NN):
         names += [f"{ax}_{n}" for ax in "xyz" for n in mrac.ADAPTIVE_NAMES]
     if info.attitude_law == LAW_MRAC:
         names += [f"{ax}_{n}" for ax in ("q1", "q2", "q3") for n in mrac.ADAPTIVE_NAMES]
     return names
 
 
+def _dummy_nets(lead=()) -> tuple:
+    one = tuple(np.zeros(lead + s) for s in ((1,), (1,), (1,), (1,), (1, 1), (1,), (1, 1), (1,)))
+    return one[4], one[5], one[6], one[7], one[0], one[1], one[2], one[3]
+
+
 def build(name: str, params: QuadrotorParams, pos_h: float, att_h: float,
-          x0: np.ndarray) -> dict:
-    """The arrays a stack's kernels read and update (configuration and initial state)."""
-    stack_info(name)
+          x0: np.ndarray, nets: dict | None = None) -> dict:
+    """The arrays a stack's kernels read and update (configuration, initial state, networks).
+
+    Network arrays are copies: the online rule changes them in place during a flight.
+    """
+    info = stack_info(name)
     kp = lqr.position_gain(params)
     ka = lqr.attitude_gain(params)
     pos_cfg = np.stack([mrac.axis_config(kp[i, 2 * i:2 * i + 2], POSITION_MODEL,
@@ -84,8 +108,19 @@ def build(name: str, params: QuadrotorParams, pos_h: float, att_h: float,
                        for i in range(3)])
     att_st = np.stack([mrac.axis_initial_state((q[1 + i], 0.0))
                        for i in range(3)])
-    return {"p_nom": params.to_array(), "pos_cfg": pos_cfg, "pos_st": pos_st,
-            "att_cfg": att_cfg, "att_st": att_st}
+    out = {"p_nom": params.to_array(), "pos_cfg": pos_cfg, "pos_st": pos_st,
+           "att_cfg": att_cfg, "att_st": att_st, "pos_net": _dummy_nets(), "lr": 0.0,
+           "att_nets": _dummy_nets((3,)), "att_mem": np.zeros((3, 2)), "u_lim": 0.0}
+    if info.position_law == LAW_NN:
+        out["pos_net"] = tuple(a.copy() for a in nets["position"].arrays())
+        out["lr"] = float(nets.get("position_learning_rate", nnmrac.ONLINE_LEARNING_RATE))
+    if info.attitude_law == LAW_RNNSTR:
+        ctrl = nets["attitude_controllers"]
+        out["att_nets"] = tuple(np.stack([c.arrays()[k] for c in ctrl]) for k in range(8))
+        out["u_lim"] = float(nets["attitude_u_limit"])
+        for i in range(3):  # y(k-1) = current value, u(k-1) = 0
+            out["att_mem"][i, 0] = q[1 + i]
+    return out
 
 
 @njit(cache=True)
@@ -102,7 +137,7 @@ def position_update(law, p_nom, cfg, st, x, pd, vd, yaw_d, uv, q_d):
 
 
 @njit(cache=True)
-def attitude_update(law, cfg, st, x, q_d, v, u_out):
+def attitude_update(law, p_nom, cfg, st, x, q_d, v, u_out):
     """Attitude law at one tick: writes [U2, U3, U4] into u_out[1:4]."""
     sgn = 1.0 if x[6] >= 0.0 else -1.0
     q = np.empty(4)
@@ -122,7 +157,29 @@ def attitude_update(law, cfg, st, x, q_d, v, u_out):
             v[i] = cfg[i, mrac.C_KX] * (r - s) - cfg[i, mrac.C_KX + 1] * sdot
             mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], r)
     m = np.empty(3)
-    body_moments(q, v, m)
+    body_moments(q, v, p_nom, m)
+    u_out[1] = m[0]
+    u_out[2] = m[1]
+    u_out[3] = m[2]
+
+
+@njit(cache=True)
+def rnnstr_attitude_update(p_nom, cfg, st, mem, W1, b1, W2, b2, x_min, x_max, y_min, y_max, u_lim,
+                           x, q_d, v, u_out):
+    """RNN-STR attitude law at one tick (its networks' sample time): writes u_out[1:4]."""
+    sgn = 1.0 if x[6] >= 0.0 else -1.0
+    q = np.empty(4)
+    for i in range(4):
+        q[i] = sgn * x[6 + i]
+    for i in range(3):
+        y, r = q[1 + i], q_d[1 + i]
+        v[i] = rnnstr_step(W1[i], b1[i], W2[i], b2[i], x_min[i], x_max[i], y_min[i], y_max[i],
+                           r, y, mem[i, 0], mem[i, 1], u_lim)
+        mem[i, 0] = y
+        mem[i, 1] = v[i]
+        mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], r)
+    m = np.empty(3)
+    body_moments(q, v, p_nom, m)
     u_out[1] = m[0]
     u_out[2] = m[1]
     u_out[3] = m[2]

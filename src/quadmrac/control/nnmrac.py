@@ -1,0 +1,78 @@
+"""FFNN-based MRAC for position (section III-B-2, III-E): a network gives the MRAC parameters.
+
+One feed-forward network (12 inputs, 10 tanh hidden neurons, 9 linear outputs) replaces the
+integrators of the conventional MRAC adaptation laws (:mod:`quadmrac.control.mrac`) on x, y, z.
+
+Inputs, per axis i in (x, y, z), in this order (12):
+    r_i - s_i            command error [m]            (the regressor of k_r)
+    s_i'                 velocity [m/s]                (the regressor of theta_sdot)
+    s_i - x_m,i          model-following error [m]     (what the laws integrate)
+    r_i'                 desired velocity [m/s]
+Outputs, per axis (9): [k_r, theta_sdot, theta_1], the adaptive parameters of eq. 41's
+U_adaptive, clipped to the same projection box as the conventional MRAC.
+
+Offline (``nnmrac-offline``): the network is trained on 5000 samples of these inputs and the
+parameters the conventional MRAC's laws produced, logged while MRAC flew excitation paths
+(:mod:`quadmrac.training`), then frozen.
+
+Online (``nnmrac-online``): at each position tick the Lyapunov laws of eq. 37 are evaluated
+on the current signals; their step, h * (law), is the error of the network's output
+(e_o = target - output with target = output + h * law). When max |e_o| > 0.0005 (section III-E)
+one back-propagation step (eq. 54-55, corrected) moves the weights so the network output
+follows the laws; below the threshold nothing changes (a dead zone).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..neural import ffnn_forward_one, ffnn_online_update_one
+from . import mrac
+
+N_IN, N_OUT, N_HIDDEN = 12, 9, 10
+INPUT_NAMES = [f"{ax}_{n}" for ax in "xyz" for n in ("cmd_err", "vel", "mf_err", "vel_des")]
+OUTPUT_NAMES = [f"{ax}_{n}" for ax in "xyz" for n in mrac.ADAPTIVE_NAMES]
+ONLINE_THRESHOLD = 0.0005
+ONLINE_LEARNING_RATE = 0.5
+
+
+def features(pos_des, vel_des, pos, vel, pos_ref) -> np.ndarray:
+    """The network inputs for arrays of samples (n, 3) each -> (n, 12)."""
+    parts = [pos_des - pos, vel, pos - pos_ref, vel_des]
+    return np.stack(parts, axis=2).reshape(len(pos), N_IN)
+
+
+@njit(cache=True)
+def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_max,
+                       lr, x, pd, vd, uv, xin, yout, err):
+    """One tick of the network MRAC on x, y, z: writes ``uv``; updates weights if online."""
+    for i in range(3):
+        xin[4 * i] = pd[i] - x[i]
+        xin[4 * i + 1] = x[3 + i]
+        xin[4 * i + 2] = x[i] - st[i, mrac.S_XM]
+        xin[4 * i + 3] = vd[i]
+    ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, yout)
+    for i in range(3):
+        c = cfg[i]
+        kr = min(max(yout[3 * i], c[mrac.C_KRMIN]), c[mrac.C_KRMAX])
+        tsd = min(max(yout[3 * i + 1], -c[mrac.C_THB]), c[mrac.C_THB])
+        t1 = min(max(yout[3 * i + 2], -c[mrac.C_THB + 1]), c[mrac.C_THB + 1])
+        st[i, mrac.S_KR] = kr
+        st[i, mrac.S_TH] = tsd
+        st[i, mrac.S_TH + 1] = t1
+        s, sdot, r = x[i], x[3 + i], pd[i]
+        e0 = s - st[i, mrac.S_XM]
+        e1 = sdot - st[i, mrac.S_XM + 1]
+        cmd = r - s
+        uv[i] = (c[mrac.C_KX] + kr) * cmd - c[mrac.C_KX + 1] * sdot + tsd * sdot + t1
+        if online:
+            h = c[mrac.C_H]
+            sig = e0 * c[mrac.C_PB] + e1 * c[mrac.C_PB + 1]
+            err[3 * i] = -h * c[mrac.C_GR] * cmd * sig
+            err[3 * i + 1] = -h * c[mrac.C_GT] * sdot * sig
+            err[3 * i + 2] = -h * c[mrac.C_GT + 1] * sig
+        mrac.ref_model_step(c, st[i, mrac.S_XM:mrac.S_XM + 2], r)
+    if online:
+        ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, lr,
+                               ONLINE_THRESHOLD)

@@ -1,0 +1,164 @@
+"""Offline training of every network (sections III-B-2 and III-D) and `quadmrac train`.
+
+Position (FFNN-MRAC): the conventional MRAC stack flies ``N_EXCITATION_FLIGHTS`` excitation
+paths (smooth random sums of sines around a hover point at 5 m; never the test scenarios). The
+adaptation-law inputs (control/nnmrac.py's 12 features) and outputs (the 9 adapted
+parameters) are logged at 50 Hz and 5000 samples are taken evenly from them. A 12-10-9 FFNN is
+trained on them with Levenberg-Marquardt and early stopping (70/15/15).
+
+Attitude (RNN-STR): per axis q1, q2, q3, a NARX plant model and a controller network trained
+through it (control/rnnstr.py).
+
+Everything is deterministic for a seed: the excitation paths, the data split, the initial
+weights.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .control import nnmrac
+from .neural import forward, save_ffnn, train_lm
+from .params import QuadrotorParams
+from .plant import hover_state
+from .scenario import Scenario
+from .trajectories import Trajectory, TrajectorySample
+from . import weights as W
+
+N_POSITION_SAMPLES = 5000
+N_EXCITATION_FLIGHTS = 5
+EXCITATION_DURATION = 100.0  # s per flight
+DEFAULT_SEED = 0
+
+
+class Excitation(Trajectory):
+    """A smooth random path: hover point + sums of sines per axis, faded in over ``fade`` s."""
+
+    name = "excitation"
+
+    def __init__(self, rng: np.random.Generator, centre=(0.0, 0.0, 5.0), amplitude=(3.0, 3.0, 1.5),
+                 n_sines: int = 3, w_range=(0.1, 0.8), fade: float = 5.0):
+        self.centre = np.asarray(centre, dtype=float)
+        self.amp = rng.uniform(0.3, 1.0, (3, n_sines)) * np.asarray(amplitude)[:, None] / n_sines
+        self.w = rng.uniform(*w_range, (3, n_sines))
+        self.phi = rng.uniform(0, 2 * np.pi, (3, n_sines))
+        self.fade = fade
+        self.duration = None
+
+    def sample(self, t) -> TrajectorySample:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        u = np.clip(t / self.fade, 0.0, 1.0)
+        s = u**3 * (10 - 15 * u + 6 * u**2)  # quintic fade-in, C2
+        ds = 30 * u**2 * (1 - u) ** 2 / self.fade
+        dds = 60 * u * (1 - u) * (1 - 2 * u) / self.fade**2
+        arg = self.w[None] * t[:, None, None] + self.phi[None]
+        f = (self.amp[None] * (np.sin(arg) - np.sin(self.phi[None]))).sum(-1)
+        df = (self.amp[None] * self.w[None] * np.cos(arg)).sum(-1)
+        ddf = (-self.amp[None] * self.w[None] ** 2 * np.sin(arg)).sum(-1)
+        pos = self.centre + s[:, None] * f
+        vel = ds[:, None] * f + s[:, None] * df
+        acc = dds[:, None] * f + 2 * ds[:, None] * df + s[:, None] * ddf
+        n = t.size
+        return TrajectorySample(pos, vel, acc, np.zeros(n), np.zeros(n))
+
+    def describe(self) -> dict:
+        return {"name": self.name, "centre": self.centre.tolist(), "amp": self.amp.tolist(),
+                "w": self.w.tolist(), "phi": self.phi.tolist(), "fade": self.fade}
+
+
+def generate_position_data(params: QuadrotorParams, seed: int, n_samples: int = N_POSITION_SAMPLES,
+                           progress=None):
+    """(X (n, 12), Y (n, 9), spec) from MRAC flights on seeded excitation paths."""
+    from .simulate import simulate
+
+    rng = np.random.default_rng(seed)
+    xs, ys = [], []
+    for i in range(N_EXCITATION_FLIGHTS):
+        traj = Excitation(rng)
+        sc = Scenario(name=f"excitation-{i}", trajectory=traj, duration=EXCITATION_DURATION,
+                      params=params, initial_state=tuple(hover_state(traj.centre)))
+        log = simulate(sc, "mrac")
+        if log.diverged:
+            raise RuntimeError(f"MRAC diverged on excitation flight {i}: {log.diverged_reason}")
+        xs.append(nnmrac.features(log.pos_des, log.vel_des, log.state[:, :3], log.state[:, 3:6],
+                                  log.pos_ref))
+        ys.append(log.adaptive[:, :nnmrac.N_OUT])
+        if progress:
+            progress(1)
+    X, Y = np.concatenate(xs), np.concatenate(ys)
+    idx = np.linspace(0, len(X) - 1, n_samples).round().astype(int)
+    spec = {"source": "conventional MRAC stack ('mrac') on excitation paths",
+            "flights": N_EXCITATION_FLIGHTS, "flight_duration_s": EXCITATION_DURATION,
+            "log_rate_hz": 50, "samples": n_samples, "inputs": nnmrac.INPUT_NAMES,
+            "outputs": nnmrac.OUTPUT_NAMES}
+    return X[idx], Y[idx], spec
+
+
+def train_position(params: QuadrotorParams, seed: int, progress=None):
+    X, Y, spec = generate_position_data(params, seed, progress=progress)
+    net, rec = train_lm(X, Y, n_hidden=nnmrac.N_HIDDEN, seed=seed, max_epochs=300,
+                        performance="normalized")
+    meta = {"network": "position_ffnn", "data": spec, "seed": seed,
+            "sample_counts": {"train": int(rec.train_ind.size), "val": int(rec.val_ind.size),
+                              "test": int(rec.test_ind.size)},
+            "mse": {"train": rec.best_train_mse, "val": rec.best_val_mse,
+                    "test": rec.best_test_mse},
+            "best_epoch": int(rec.best_epoch), "stop_reason": rec.stop_reason,
+            "online_learning_rate": nnmrac.ONLINE_LEARNING_RATE,
+            "online_threshold": nnmrac.ONLINE_THRESHOLD, "package_version": __version__}
+    return net, rec, meta, (X, Y)
+
+
+def _json_safe(obj):
+    """Metadata for the .json files: arrays to lists, NaN to None."""
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def train_all(out_dir, seed: int = DEFAULT_SEED, params: QuadrotorParams | None = None,
+              progress=None, figures: bool = True) -> dict:
+    """Train every network, write them to ``out_dir`` (atomically, file by file), return a summary."""
+    from .control import rnnstr
+
+    params = params or QuadrotorParams()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {}
+    t0 = time.perf_counter()
+    net, rec, meta, data = train_position(params, seed, progress=progress)
+    meta["train_seconds"] = time.perf_counter() - t0
+    save_ffnn(out / W.POSITION, net, _json_safe(meta))
+    summary[W.POSITION] = meta
+    reports = {}
+    for i, ax in enumerate(W.AXES):
+        t1 = time.perf_counter()
+        plant, ctrl, report = rnnstr.train_axis(i, params, seed, progress=None)
+        common = {"axis": ax, "seed": seed, "package_version": __version__,
+                  "sample_time": rnnstr.H, "u_limit": rnnstr.U_LIM,
+                  "train_seconds": time.perf_counter() - t1}
+        rep = _json_safe(rnnstr.report_summary(report))
+        save_ffnn(out / W.plant_name(ax), plant, {**common, "network": W.plant_name(ax), **rep})
+        save_ffnn(out / W.ctrl_name(ax), ctrl, {**common, "network": W.ctrl_name(ax), **rep})
+        summary[W.ctrl_name(ax)] = {**common, **rep}
+        reports[ax] = report
+        if progress:
+            progress(1)
+    if figures:
+        from .plots_training import save_training_figures
+
+        save_training_figures(out / "figures", rec, net, data, reports)
+    return summary

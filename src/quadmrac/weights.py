@@ -1,0 +1,70 @@
+"""The trained networks a neural stack flies with: file names, loading and checks.
+
+A weights folder holds, each as ``NAME.npz`` (arrays only) + ``NAME.json`` (metadata):
+
+    position_ffnn            FFNN-MRAC position network (12 -> 10 -> 9), control/nnmrac.py
+    attitude_q{1,2,3}_plant  NARX plant models of eq. 27 per axis (4 -> 10 -> 1)
+    attitude_q{1,2,3}_ctrl   RNN-STR controller networks per axis (4 -> 10 -> 1)
+
+The package ships one such folder (``quadmrac/weights``), made by ``quadmrac train`` with the
+default seed. Loading never unpickles (``numpy.load(allow_pickle=False)``) and checks names,
+shapes, finiteness and metadata; any problem is a one-line :class:`~quadmrac.neural.WeightsError`.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from .control import nnmrac
+from .neural import WeightsError, load_ffnn
+
+POSITION = "position_ffnn"
+AXES = ("q1", "q2", "q3")
+ATTITUDE_IN, ATTITUDE_HIDDEN = 4, 10
+
+
+def plant_name(axis: str) -> str:
+    return f"attitude_{axis}_plant"
+
+
+def ctrl_name(axis: str) -> str:
+    return f"attitude_{axis}_ctrl"
+
+
+def shipped_dir() -> Path:
+    return Path(str(resources.files("quadmrac") / "weights"))
+
+
+def _number(meta: dict, key: str, path: Path) -> float:
+    v = meta.get(key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+        raise WeightsError(f"{path}.json: metadata '{key}' must be a number > 0, got {v!r}")
+    return float(v)
+
+
+def load_weights(folder=None) -> dict:
+    """Load and check every network of a weights folder (default: the shipped one)."""
+    folder = Path(folder) if folder is not None else shipped_dir()
+    if not folder.is_dir():
+        raise WeightsError(f"{folder}: weights folder not found")
+    pos, pos_meta = load_ffnn(folder / POSITION, (nnmrac.N_IN, nnmrac.N_HIDDEN, nnmrac.N_OUT))
+    plants, ctrls, metas = [], [], []
+    for ax in AXES:
+        p, _ = load_ffnn(folder / plant_name(ax), (ATTITUDE_IN, ATTITUDE_HIDDEN, 1))
+        c, meta = load_ffnn(folder / ctrl_name(ax), (ATTITUDE_IN, ATTITUDE_HIDDEN, 1))
+        plants.append(p)
+        ctrls.append(c)
+        metas.append(meta)
+    h = _number(metas[0], "sample_time", folder / ctrl_name("q1"))
+    u_lim = _number(metas[0], "u_limit", folder / ctrl_name("q1"))
+    for ax, meta in zip(AXES[1:], metas[1:]):
+        if meta.get("sample_time") != h or meta.get("u_limit") != u_lim:
+            raise WeightsError(f"{folder / ctrl_name(ax)}.json: sample_time/u_limit differ from q1's")
+    return {
+        "folder": str(folder), "position": pos, "position_meta": pos_meta,
+        "position_learning_rate": float(pos_meta.get("online_learning_rate",
+                                                     nnmrac.ONLINE_LEARNING_RATE)),
+        "attitude_plants": plants, "attitude_controllers": ctrls, "attitude_meta": metas,
+        "attitude_sample_time": h, "attitude_u_limit": u_lim,
+    }
