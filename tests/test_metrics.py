@@ -94,6 +94,17 @@ def test_euclidean_error_and_model_following_is_separate():
     assert m["iae_position"] == pytest.approx(0.5 * T)
 
 
+def test_max_model_following_error_is_euclidean_peak():
+    log = make_log(TT)
+    log.pos_ref[:, 0] = 0.001  # |p - p_ref| = 0.001 everywhere ...
+    log.state[500, 1] = 0.002 * np.sqrt(2.0)  # ... and one sample at (-0.001, 0.002 sqrt 2, 0)
+    m = flight_metrics(log, W_MAX)
+    assert m["max_model_following_error_m"] == pytest.approx(0.003, rel=1e-12)
+    assert m["max_position_error_m"] == pytest.approx(0.002 * np.sqrt(2.0))
+    log.pos_ref[:] = np.nan  # no reference model: cannot be computed
+    assert math.isnan(flight_metrics(log, W_MAX)["max_model_following_error_m"])
+
+
 def test_sinusoidal_error_rmse():
     log = make_log(TT)
     log.state[:, 1] = 0.2 * np.sin(2 * np.pi * TT / 2.5)  # 4 full periods

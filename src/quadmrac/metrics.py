@@ -29,6 +29,8 @@ Position tracking
     ``max_abs_error_xyz_m`` [m] (3): max |e_x|, max |e_y|, max |e_z|.
     ``rmse_model_following_m`` [m]: sqrt(mean |p - p_ref|^2) against ``pos_ref``, the output
     of the position reference model (eq. 38): the error the paper plots (figs 25-26).
+    ``max_model_following_error_m`` [m]: max |p - p_ref|, Euclidean (the paper's
+    |e| <= 0.0005 bound of fig. 25 is checked against it).
     ``iae_position`` [m s]: integral of |e| dt.
     ``itae_position`` [m s^2]: integral of (t - t[0]) |e| dt.
 
@@ -72,6 +74,7 @@ METRIC_KEYS = (
     "rmse_xyz_m",
     "max_position_error_m",
     "rmse_model_following_m",
+    "max_model_following_error_m",
     "iae_position",
     "itae_position",
     "rmse_attitude",
@@ -171,6 +174,7 @@ def flight_metrics(log: FlightLog, w_max: float) -> dict:
         "rmse_xyz_m": _fl(_rms(e)),
         "max_position_error_m": _f(_max(e_norm)),
         "rmse_model_following_m": _f(_rms(e_ref)),
+        "max_model_following_error_m": _f(_max(e_ref)),
         "iae_position": _f(_integral(e_norm, t)),
         "itae_position": _f(_integral(elapsed * e_norm, t)),
         "rmse_attitude": _f(_rms(att)),
