@@ -19,7 +19,11 @@ Online (``nnmrac-online``): at each position tick the Lyapunov laws of eq. 37 ar
 on the current signals; their step, h * (law), is the error of the network's output
 (e_o = target - output with target = output + h * law). When max |e_o| > 0.0005 (section III-E)
 one back-propagation step (eq. 54-55, corrected) moves the weights so the network output
-follows the laws; below the threshold nothing changes (a dead zone).
+follows the laws; below the threshold nothing changes (a dead zone). The step is normalised
+(normalised LMS): the learning rate is divided by the largest squared gradient norm of an
+output with respect to the weights, so that ``ONLINE_LEARNING_RATE`` is the fraction of the
+way to the target the output moves in one update (0.5: half way). A fixed rate in weight
+units overshot the target tenfold for inputs near the edge of the training range.
 """
 
 from __future__ import annotations
@@ -74,5 +78,31 @@ def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_m
             err[3 * i + 2] = -h * c[mrac.C_GT + 1] * sig
         mrac.ref_model_step(c, st[i, mrac.S_XM:mrac.S_XM + 2], r)
     if online:
-        ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, lr,
+        ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,
+                               lr / _max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
                                ONLINE_THRESHOLD)
+
+
+@njit(cache=True)
+def _max_grad_norm2(W1, b1, W2, x_min, x_max, x):
+    """max_j |d yn_j / d theta|^2 for the normalised outputs yn of a one-hidden-layer net."""
+    n_h, n_in = W1.shape
+    xn2 = 1.0
+    for i in range(n_in):
+        xn = 2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0
+        xn2 += xn * xn
+    best = 0.0
+    hh = np.empty(n_h)
+    for k in range(n_h):
+        a = b1[k]
+        for i in range(n_in):
+            a += W1[k, i] * (2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0)
+        hh[k] = np.tanh(a)
+    for j in range(W2.shape[0]):
+        g = 1.0
+        for k in range(n_h):
+            d = 1.0 - hh[k] * hh[k]
+            g += hh[k] * hh[k] + W2[j, k] * W2[j, k] * d * d * xn2
+        if g > best:
+            best = g
+    return best

@@ -1,0 +1,81 @@
+"""FFNN-MRAC position law (control/nnmrac.py): inputs, outputs, the online rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmrac.control import mrac, nnmrac
+from quadmrac.control.reference import POSITION_MODEL
+from quadmrac.neural import forward, init_ffnn
+from quadmrac.params import QuadrotorParams
+from quadmrac.control import lqr
+
+P = QuadrotorParams()
+
+
+def _setup(seed=0):
+    net = init_ffnn(nnmrac.N_IN, nnmrac.N_HIDDEN, nnmrac.N_OUT, (-1, 1), (-0.5, 0.5), seed)
+    kp = lqr.position_gain(P)
+    cfg = np.stack([mrac.axis_config(kp[i, 2 * i:2 * i + 2], POSITION_MODEL,
+                                     mrac.POSITION_GAINS, 0.01) for i in range(3)])
+    st = np.stack([mrac.axis_initial_state((0.0, 0.0)) for _ in range(3)])
+    return net, cfg, st
+
+
+def _update(net, cfg, st, x, pd, vd, online, lr=0.5):
+    arrays = [a for a in net.arrays()]
+    uv, xin = np.zeros(3), np.zeros(12)
+    yout, err = np.zeros(9), np.zeros(9)
+    nnmrac.nn_position_update(online, cfg, st, *arrays, lr, x, pd, vd, uv, xin, yout, err)
+    return uv, xin, yout, err
+
+
+def test_kernel_inputs_match_features_and_outputs_match_forward():
+    net, cfg, st = _setup()
+    st[:, 0] = [0.1, -0.2, 0.3]  # reference-model positions
+    x = np.r_[0.5, 0.4, 2.0, 0.1, -0.3, 0.2, 1, 0, 0, 0, 0, 0, 0]
+    pd, vd = np.array([1.0, 0.0, 2.5]), np.array([0.2, 0.1, 0.0])
+    xm = st[:, 0].copy()
+    uv, xin, yout, _ = _update(net, cfg, st, x, pd, vd, online=False)
+    f = nnmrac.features(pd[None], vd[None], x[None, :3], x[None, 3:6], xm[None])[0]
+    assert np.array_equal(xin, f)
+    assert np.allclose(yout, forward(net, f[None])[0], atol=1e-12)
+    # the law: u = (k1 + k_r)(r - s) - k2 s' + theta_sdot s' + theta_1, parameters clipped
+    i = 0
+    kr = np.clip(yout[0], *mrac.POSITION_GAINS.kr_bounds)
+    tsd = np.clip(yout[1], -mrac.POSITION_GAINS.theta_bounds[0], mrac.POSITION_GAINS.theta_bounds[0])
+    t1 = np.clip(yout[2], -mrac.POSITION_GAINS.theta_bounds[1], mrac.POSITION_GAINS.theta_bounds[1])
+    k1, k2 = lqr.position_gain(P)[0, :2]
+    assert uv[i] == pytest.approx((k1 + kr) * (pd[0] - x[0]) - k2 * x[3] + tsd * x[3] + t1)
+
+
+def test_online_rule_updates_only_above_threshold():
+    net, cfg, st = _setup()
+    before = [a.copy() for a in net.arrays()]
+    # at rest on the reference model: the laws' step is zero -> nothing may change
+    x = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1, 0, 0, 0, 0, 0, 0]
+    _, _, _, err = _update(net, cfg, st, x, np.zeros(3), np.zeros(3), online=True)
+    assert np.abs(err).max() <= nnmrac.ONLINE_THRESHOLD
+    assert all(np.array_equal(a, b) for a, b in zip(before, net.arrays()))
+    # far from the reference model and the command: the step exceeds 0.0005 -> weights move
+    st[:, 0] = 0.0
+    x = np.r_[2.0, -2.0, 1.0, 3.0, -3.0, 1.0, 1, 0, 0, 0, 0, 0, 0]
+    _, xin, y0, err = _update(net, cfg, st, x, np.array([5.0, 5.0, 5.0]), np.zeros(3),
+                              online=True)
+    assert np.abs(err).max() > nnmrac.ONLINE_THRESHOLD
+    assert not all(np.array_equal(a, b) for a, b in zip(before, net.arrays()))
+    # and the output moved toward the target y0 + err (the laws' step), about half way
+    # (normalised step, learning rate 0.5; the outputs share weights, hence the tolerance)
+    y1 = forward(net, xin[None])[0]
+    assert np.linalg.norm(y0 + err - y1) < 0.8 * np.linalg.norm(err)
+    assert np.dot(y1 - y0, err) > 0
+
+
+def test_offline_rule_never_changes_weights():
+    net, cfg, st = _setup()
+    before = [a.copy() for a in net.arrays()]
+    x = np.r_[2.0, -2.0, 1.0, 3.0, -3.0, 1.0, 1, 0, 0, 0, 0, 0, 0]
+    for _ in range(10):
+        _update(net, cfg, st, x, np.array([5.0, 5.0, 5.0]), np.zeros(3), online=False)
+    assert all(np.array_equal(a, b) for a, b in zip(before, net.arrays()))
