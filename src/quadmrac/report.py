@@ -1,0 +1,417 @@
+"""The HTML report of an experiment run: one self-contained page, ``report.html``.
+
+:func:`build_report` writes the page (atomically) and returns its path; :func:`render_report`
+returns its text. Self-contained means: CSS inline, figures inlined as base64 PNG ``data:``
+URIs, no script, no font, no external reference of any kind, and a Content-Security-Policy
+(``default-src 'none'; img-src data:; style-src 'unsafe-inline'``) that makes the browser
+refuse any request the page might still try. Every piece of text is HTML-escaped.
+
+Sections: summary (what was run and the headline table of rmse_position_m /
+rmse_model_following_m per scenario x controller), claims (verdicts of
+:func:`quadmrac.claims.evaluate_claims`, coloured), full metrics tables (one row per flight),
+figures with captions, scenario definitions (each ``Scenario.describe()`` dict) and
+provenance (software version, seed, command, date, machine, wall time).
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import math
+import os
+import platform
+import shlex
+from pathlib import Path
+
+from . import __version__
+from .claims import CONTROLLERS, SCENARIOS, VERDICTS
+from .flightlog import atomic_write_text
+from .metrics import METRIC_KEYS
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
+
+#: Metric columns of the full tables, by group (keys absent from every row are left out;
+#: keys of the rows not named here go to an "other" table, so nothing is dropped).
+METRIC_GROUPS = (
+    ("Tracking", ("rmse_position_m", "rmse_xyz_m", "max_position_error_m",
+                  "max_abs_error_xyz_m", "rmse_model_following_m",
+                  "max_model_following_error_m", "iae_position", "itae_position",
+                  "rmse_attitude")),
+    ("Control effort (U1 [N], U2..U4 [N m])",
+     ("peak_control", "peak_control_fraction", "saturation_fraction", "control_energy",
+      "control_total_variation")),
+    ("Run", ("duration_s", "flown_s", "wall_s", "diverged", "diverged_time_s",
+             "diverged_reason")),
+)
+_ID_KEYS = ("scenario", "controller")
+_VERDICT_CLASS = {v: "v-" + v.replace(" ", "-") for v in VERDICTS}
+
+CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, Helvetica, Arial, sans-serif;
+  margin: 0 auto; max-width: 1400px; padding: 1em 2em; color: #1b1b1b; background: #fff;
+  line-height: 1.4; }
+h1 { font-size: 1.7em; margin-bottom: 0.2em; }
+h2 { border-bottom: 2px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
+h3 { margin-top: 1.5em; }
+nav a { margin-right: 1em; }
+table { border-collapse: collapse; margin: 0.5em 0 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; vertical-align: top; text-align: left; }
+th { background: #eef1f5; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.best { font-weight: bold; background: #e6f4ea; }
+td.id { white-space: nowrap; }
+td.diverged, tr.diverged td { color: #8a1c1c; }
+.scroll { overflow-x: auto; }
+.verdict { font-weight: bold; white-space: nowrap; }
+.v-holds { background: #cdebd3; }
+.v-partly { background: #fdeeb5; }
+.v-does-not-hold { background: #f6c9cc; }
+.v-not-evaluated { background: #e2e3e5; }
+table.claims td { max-width: 34em; }
+table.kv { font-size: 0.95em; margin: 0.2em 0; }
+table.kv th { background: #f6f7f9; font-weight: normal; font-family: monospace; }
+figure { margin: 1.5em 0; padding: 0.5em; border: 1px solid #ddd; display: inline-block;
+  max-width: 100%; box-sizing: border-box; }
+figure img { max-width: 100%; height: auto; display: block; }
+figcaption { margin-top: 0.4em; max-width: 60em; }
+.small { color: #555; font-size: 0.85em; }
+code, .mono { font-family: monospace; }
+"""
+
+
+def _e(text) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _is_nan(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+def _plain(v):
+    """NumPy scalars and arrays as Python numbers and lists."""
+    return v.tolist() if hasattr(v, "tolist") and not isinstance(v, (str, bytes)) else v
+
+
+def _num(v, digits: int = 4) -> str:
+    """A value of a metrics table as text."""
+    v = _plain(v)
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if _is_nan(v):
+        return "n/a"
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return f"{v:.{digits}g}"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, (list, tuple)):
+        return ", ".join(_num(x, digits) for x in v)
+    return str(v)
+
+
+def _order(names, preferred) -> list[str]:
+    seen = list(dict.fromkeys(names))
+    return [n for n in preferred if n in seen] + sorted(n for n in seen if n not in preferred)
+
+
+def _flight_key(row):
+    """Sort key of a flight: the paper's scenario and controller order, then by name."""
+    sc, ctrl = str(row.get("scenario", "")), str(row.get("controller", ""))
+    si = SCENARIOS.index(sc) if sc in SCENARIOS else len(SCENARIOS)
+    ci = CONTROLLERS.index(ctrl) if ctrl in CONTROLLERS else len(CONTROLLERS)
+    return (si, sc, ci, ctrl)
+
+
+# ----- sections ------------------------------------------------------------------------------
+def _summary(rows, claims, meta) -> str:
+    scenarios = _order([str(r.get("scenario")) for r in rows], SCENARIOS)
+    controllers = _order([str(r.get("controller")) for r in rows], CONTROLLERS)
+    diverged = [r for r in rows if r.get("diverged")]
+    counts = {v: sum(1 for c in claims if c.get("verdict") == v) for v in VERDICTS}
+    out = ['<section id="summary"><h2>Summary</h2>']
+    out.append(
+        f"<p>{len(rows)} flights: {len(scenarios)} scenarios ({_e(', '.join(scenarios))}) "
+        f"&times; {len(controllers)} controllers ({_e(', '.join(controllers))}). "
+        f"{len(diverged)} diverged"
+        + (": " + _e(", ".join(f"{r.get('scenario')}/{r.get('controller')}" for r in diverged))
+           if diverged else "")
+        + ".</p>")
+    if claims:
+        out.append("<p>Claims: " + ", ".join(
+            f'<span class="verdict {_VERDICT_CLASS[v]}">{counts[v]} {_e(v)}</span>'
+            for v in VERDICTS if counts[v]) + f" (of {len(claims)}; "
+            '<a href="#claims">details</a>).</p>')
+    if meta.get("command"):
+        out.append(f"<p>Command: <code>{_e(_command_text(meta['command']))}</code></p>")
+    out.append(_headline(rows, scenarios, controllers))
+    out.append("</section>")
+    return "\n".join(out)
+
+
+def _headline(rows, scenarios, controllers) -> str:
+    cell = {(str(r.get("scenario")), str(r.get("controller"))): r for r in rows}
+    keys = ("rmse_position_m", "rmse_model_following_m")
+    out = ['<h3>Headline: RMS error [m] per scenario and controller</h3>',
+           '<p class="small">pos = rmse_position_m (against the desired trajectory), mf = '
+           "rmse_model_following_m (against the reference-model output, the error of the "
+           "paper's figs 25-26). Bold: the lowest pos and the lowest mf of the row, among "
+           "flights that did not diverge.</p>",
+           '<div class="scroll"><table class="headline" id="headline-table"><thead><tr>'
+           '<th rowspan="2">scenario</th>']
+    out += [f'<th colspan="2">{_e(c)}</th>' for c in controllers]
+    out.append("</tr><tr>" + "<th>pos</th><th>mf</th>" * len(controllers) + "</tr></thead>")
+    out.append("<tbody>")
+    for sc in scenarios:
+        best = {}
+        for key in keys:
+            vals = [r.get(key) for c in controllers if (r := cell.get((sc, c))) is not None
+                    and not r.get("diverged") and isinstance(r.get(key), (int, float))
+                    and math.isfinite(r.get(key))]
+            best[key] = min(vals) if vals else None
+        tds = [f"<th>{_e(sc)}</th>"]
+        for c in controllers:
+            r = cell.get((sc, c))
+            for key in keys:
+                if r is None:
+                    tds.append('<td class="num">&ndash;</td>')
+                    continue
+                v = r.get(key)
+                cls = ["num"]
+                text = _num(v)
+                if r.get("diverged"):
+                    cls.append("diverged")
+                    t = r.get("diverged_time_s")
+                    text += " (diverged" + (f" at {_num(t)} s" if not _is_nan(t) else "") + ")"
+                elif best[key] is not None and v == best[key]:
+                    cls.append("best")
+                tds.append(f'<td class="{" ".join(cls)}">{_e(text)}</td>')
+        out.append("<tr>" + "".join(tds) + "</tr>")
+    out.append("</tbody></table></div>")
+    return "\n".join(out)
+
+
+def _claims_section(claims) -> str:
+    out = ['<section id="claims"><h2>Claims</h2>',
+           "<p>Each claim of the paper, restated; its verdict is computed from the metrics by "
+           "the rule in the last column (<code>quadmrac.claims</code>). Legend: "
+           + " ".join(f'<span class="verdict {_VERDICT_CLASS[v]}">{_e(v)}</span>'
+                      for v in VERDICTS) + ".</p>"]
+    if not claims:
+        out.append("<p>No claim was evaluated.</p></section>")
+        return "\n".join(out)
+    out.append('<div class="scroll"><table class="claims" id="claims-table"><thead><tr>'
+               "<th>id</th><th>claim</th><th>verdict</th><th>evidence</th><th>rule</th>"
+               "</tr></thead><tbody>")
+    for c in claims:
+        v = str(c.get("verdict", ""))
+        cls = _VERDICT_CLASS.get(v, "")
+        src = c.get("source")
+        claim = _e(c.get("claim", "")) + (f' <span class="small">({_e(src)})</span>'
+                                          if src else "")
+        out.append(f'<tr id="claim-{_e(c.get("id", ""))}"><td>{_e(c.get("id", ""))}</td>'
+                   f"<td>{claim}</td>"
+                   f'<td class="verdict {cls}">{_e(v)}</td>'
+                   f"<td>{_e(c.get('evidence', ''))}</td>"
+                   f'<td class="small">{_e(c.get("rule", ""))}</td></tr>')
+    out.append("</tbody></table></div></section>")
+    return "\n".join(out)
+
+
+def _metrics_section(rows) -> str:
+    rows = sorted(rows, key=_flight_key)
+    present = list(dict.fromkeys(k for r in rows for k in r))
+    named = set(_ID_KEYS) | {k for _, ks in METRIC_GROUPS for k in ks}
+    other = [k for k in _order(present, METRIC_KEYS) if k not in named]
+    groups = [(t, [k for k in ks if k in present]) for t, ks in METRIC_GROUPS]
+    if other:
+        groups.append(("Other", other))
+    out = ['<section id="metrics"><h2>Metrics of every flight</h2>',
+           '<p class="small">Definitions: <code>quadmrac.metrics</code> (lists: one value per '
+           "axis, x, y, z or U1..U4). A diverged flight's metrics cover only the time it "
+           "flew.</p>"]
+    for title, keys in groups:
+        if not keys:
+            continue
+        out.append(f"<h3>{_e(title)}</h3>")
+        out.append('<div class="scroll"><table class="metrics"><thead><tr>'
+                   "<th>scenario</th><th>controller</th>"
+                   + "".join(f"<th>{_e(k)}</th>" for k in keys))
+        if title == "Run":
+            out.append("<th>flown_s / wall_s</th>")
+        out.append("</tr></thead><tbody>")
+        for r in rows:
+            cls = ' class="diverged"' if r.get("diverged") else ""
+            tds = [f'<td class="id">{_e(r.get("scenario", ""))}</td>',
+                   f'<td class="id">{_e(r.get("controller", ""))}</td>']
+            for k in keys:
+                v = r.get(k)
+                num = isinstance(v, (int, float, list, tuple)) or v is None
+                attr = ' class="num"' if num else ""
+                tds.append(f"<td{attr}>{_e(_num(v))}</td>")
+            if title == "Run":
+                flown, wall = r.get("flown_s"), r.get("wall_s")
+                rtf = (flown / wall if isinstance(flown, (int, float))
+                       and isinstance(wall, (int, float)) and wall > 0 else None)
+                tds.append(f'<td class="num">{_e(_num(rtf, 3))}</td>')
+            out.append(f"<tr{cls}>" + "".join(tds) + "</tr>")
+        out.append("</tbody></table></div>")
+    out.append("</section>")
+    return "\n".join(out)
+
+
+def _figure(path, caption) -> str:
+    data = Path(path).read_bytes()
+    if not data.startswith(PNG_SIGNATURE):
+        raise ValueError(f"figure {os.fspath(path)!r} is not a PNG file")
+    b64 = base64.b64encode(data).decode("ascii")
+    return (f'<figure><img src="data:image/png;base64,{b64}" alt="{_e(caption)}">'
+            f"<figcaption>{_e(caption)} "
+            f'<span class="small mono">({_e(Path(path).name)})</span></figcaption></figure>')
+
+
+def _figures_section(figures) -> str:
+    out = ['<section id="figures"><h2>Figures</h2>']
+    if not figures:
+        out.append("<p>No figure.</p>")
+    out += [_figure(p, c) for p, c in figures]
+    out.append("</section>")
+    return "\n".join(out)
+
+
+def _value_html(v) -> str:
+    """A describe() value as HTML: dicts as key/value tables, lists of dicts as grids."""
+    v = _plain(v)
+    if isinstance(v, dict):
+        if not v:
+            return "{}"
+        return ('<table class="kv">' + "".join(
+            f"<tr><th>{_e(k)}</th><td>{_value_html(x)}</td></tr>" for k, x in v.items())
+            + "</table>")
+    if isinstance(v, (list, tuple)):
+        if v and all(isinstance(x, dict) for x in v):
+            cols = list(dict.fromkeys(k for x in v for k in x))
+            return ('<table class="kv"><tr>' + "".join(f"<th>{_e(c)}</th>" for c in cols)
+                    + "</tr>" + "".join(
+                        "<tr>" + "".join(f"<td>{_value_html(x.get(c, ''))}</td>" for c in cols)
+                        + "</tr>" for x in v) + "</table>")
+        return "[" + ", ".join(_value_html(x) for x in v) + "]"
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return _e(_num(v, 6))
+    return _e(v)
+
+
+def _scenarios_section(scenarios) -> str:
+    out = ['<section id="scenarios"><h2>Scenarios</h2>',
+           '<p class="small">Each scenario as the program read it '
+           "(<code>Scenario.describe()</code>).</p>"]
+    if not scenarios:
+        out.append("<p>No scenario definition given.</p>")
+    for d in scenarios:
+        d = dict(d)
+        name = d.pop("name", "?")
+        desc = d.pop("description", "")
+        out.append(f'<h3 id="scenario-{_e(name)}">{_e(name)}</h3>')
+        if desc:
+            out.append(f"<p>{_e(desc)}</p>")
+        out.append(_value_html(d))
+    out.append("</section>")
+    return "\n".join(out)
+
+
+def _command_text(cmd) -> str:
+    if isinstance(cmd, (list, tuple)):
+        return shlex.join(str(c) for c in cmd)
+    return str(cmd)
+
+
+def provenance(meta: dict) -> dict:
+    """``meta`` completed with what the running program knows (version, date, machine)."""
+    import numpy
+    out = {
+        "software": f"quadmrac {__version__}",
+        "seed": None,
+        "command": None,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": f"{platform.platform()}; {platform.machine()}; {os.cpu_count()} CPUs",
+        "python": f"{platform.python_implementation()} {platform.python_version()}",
+        "numpy": numpy.__version__,
+        "wall_s": None,
+    }
+    meta = dict(meta)
+    if "version" in meta:
+        meta["software"] = f"quadmrac {meta.pop('version')}"
+    out.update(meta)
+    if out.get("command") is not None:
+        out["command"] = _command_text(out["command"])
+    return out
+
+
+def _provenance_section(meta) -> str:
+    info = provenance(meta)
+    labels = {"software": "software version", "seed": "seed", "command": "command",
+              "date": "date", "machine": "machine", "python": "Python", "numpy": "NumPy",
+              "wall_s": "wall time [s]"}
+    out = ['<section id="provenance"><h2>Provenance</h2><table class="kv">']
+    for k, v in info.items():
+        text = "not recorded" if v is None else (_num(v, 6) if isinstance(v, float) else v)
+        cell = (f"<code>{_e(text)}</code>" if k == "command" and v is not None
+                else _value_html(text) if isinstance(text, (dict, list, tuple)) else _e(text))
+        out.append(f"<tr><th>{_e(labels.get(k, k))}</th><td>{cell}</td></tr>")
+    out.append("</table></section>")
+    return "\n".join(out)
+
+
+# ----- API -----------------------------------------------------------------------------------
+def render_report(rows: list[dict], claims: list[dict], figures: list[tuple[str, str]],
+                  scenarios: list[dict], meta: dict) -> str:
+    """The text of the report page (see the module docstring and :func:`build_report`)."""
+    rows = list(rows)
+    claims = list(claims)
+    title = meta.get("title", "quadmrac: reproduction of the NN-MRAC quadrotor paper")
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f'<meta http-equiv="Content-Security-Policy" content="{_e(CSP)}">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{_e(title)}</title>",
+        f"<style>{CSS}</style></head><body>",
+        f"<h1>{_e(title)}</h1>",
+        '<nav><a href="#summary">Summary</a><a href="#claims">Claims</a>'
+        '<a href="#metrics">Metrics</a><a href="#figures">Figures</a>'
+        '<a href="#scenarios">Scenarios</a><a href="#provenance">Provenance</a></nav>',
+        _summary(rows, claims, meta),
+        _claims_section(claims),
+        _metrics_section(rows),
+        _figures_section(list(figures)),
+        _scenarios_section(list(scenarios)),
+        _provenance_section({k: v for k, v in meta.items() if k != "title"}),
+        "</body></html>",
+    ]
+    return "\n".join(parts) + "\n"
+
+
+def build_report(out_dir, rows: list[dict], claims: list[dict],
+                 figures: list[tuple[str, str]], scenarios: list[dict], meta: dict) -> Path:
+    """Write ``out_dir/report.html``, one self-contained page, atomically; return its path.
+
+    ``rows``: the flights' metrics dicts; ``claims``: :func:`quadmrac.claims.evaluate_claims`
+    results; ``figures``: (PNG path, caption) pairs, the caption naming the paper's figure
+    number; ``scenarios``: ``Scenario.describe()`` dicts; ``meta``: provenance, with the keys
+    ``version`` (default: this package's), ``seed``, ``command`` (str or argv list), ``date``
+    (default: now, UTC), ``machine`` (default: ``platform.platform()`` and CPU count),
+    ``wall_s`` (wall time of the run [s]), optionally ``title``; other keys are shown as they
+    are. ``out_dir`` is created if needed. Raises ``ValueError`` for a figure that is not PNG.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    text = render_report(rows, claims, figures, scenarios, meta)
+    path = out_dir / "report.html"
+    atomic_write_text(path, text)
+    return path

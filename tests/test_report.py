@@ -1,0 +1,246 @@
+"""The HTML report: content, self-containment, and a real headless Chromium that opens it.
+
+The Chromium tests skip when no ``chromium`` / ``chromium-browser`` is installed, except in CI
+(``CI=true``), where a missing browser is a failure (``.ci/run`` installs Debian's chromium).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import os
+import re
+import shutil
+import subprocess
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.image as mpimg  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from quadmrac.claims import CONTROLLERS, evaluate_claims  # noqa: E402
+from quadmrac.report import CSP, build_report, render_report  # noqa: E402
+
+SCENARIOS = ("helical", "main-unmatched-fast")
+CAPTIONS = ("3D helical trajectory tracking, all controllers (paper fig. 13)",
+            "Model-following error with d = sin(3t) & <friends> (paper fig. 25)")
+
+
+def make_rows() -> list[dict]:
+    rows = []
+    for i, sc in enumerate(SCENARIOS):
+        for j, c in enumerate(CONTROLLERS):
+            e = 0.1 / (1 + j) / (1 + i)
+            rows.append({
+                "scenario": sc, "controller": c, "diverged": c == "lqr" and i == 1,
+                "diverged_reason": "crash" if c == "lqr" and i == 1 else "",
+                "diverged_time_s": 4.5 if c == "lqr" and i == 1 else None,
+                "duration_s": 20.0, "flown_s": 20.0, "wall_s": 0.4,
+                "rmse_position_m": e, "rmse_xyz_m": [e / 2] * 3, "max_position_error_m": 3 * e,
+                "rmse_model_following_m": e / 2, "max_model_following_error_m": e,
+                "iae_position": 1.0, "itae_position": None, "rmse_attitude": 0.01,
+                "control_energy": [400.0, 0.1, 0.1, 0.01],
+                "control_total_variation": [2.0, 0.2, 0.2, 0.02],
+                "peak_control": [5.0, 0.2, 0.2, 0.05],
+                "peak_control_fraction": [0.38, 0.14, 0.14, 0.2],
+                "saturation_fraction": 0.0, "max_abs_error_xyz_m": [e] * 3,
+                "extra_key": "kept <b>",
+            })
+    return rows
+
+
+def make_png(path, color) -> str:
+    fig, ax = plt.subplots(figsize=(3, 2), dpi=60)
+    fig.patch.set_facecolor(color)
+    ax.plot(np.arange(10), np.arange(10) ** 2, color="k")
+    fig.savefig(path, facecolor=color)
+    plt.close(fig)
+    return str(path)
+
+
+SCENARIO_DEFS = [
+    {"name": "helical", "description": "Helix x = cos t, y = sin t, z = t (section IV-A).",
+     "trajectory": {"name": "helical", "yaw": -0.5}, "duration": 20.0,
+     "params": {"m": 0.468, "drag": True}, "initial_state": [0.0] * 3 + [1.0],
+     "uncertainty": None,
+     "disturbance": {"type": "disturbance", "components": [
+         {"type": "sine", "amplitude": 1.0, "axes": ["x", "y"], "frequency_rad_s": 3.0}]},
+     "source": "/somewhere/helical.toml", "seed": 0},
+    {"name": "main-unmatched-fast", "description": "Survey with d = sin(3t) <N>.",
+     "duration": 123.8, "seed": 0},
+]
+META = {"version": "9.9.9-test", "seed": 1234,
+        "command": ["quadmrac", "reproduce", "--out", "results dir"],
+        "date": "2030-01-02T03:04:05+00:00", "wall_s": 42.5}
+
+
+@pytest.fixture
+def report(tmp_path):
+    rows = make_rows()
+    claims = evaluate_claims(rows)
+    figs = [(make_png(tmp_path / "a.png", "#ff00ff"), CAPTIONS[0]),
+            (make_png(tmp_path / "b.png", "#00ffff"), CAPTIONS[1])]
+    path = build_report(tmp_path / "out" / "sub", rows, claims, figs, SCENARIO_DEFS, META)
+    return path, rows, claims
+
+
+def test_report_content(report):
+    path, rows, claims = report
+    assert path.name == "report.html" and path.is_file()
+    assert sorted(p.name for p in path.parent.iterdir()) == ["report.html"]  # no temp file
+    text = path.read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>")
+    for sec in ("summary", "claims", "metrics", "figures", "scenarios", "provenance"):
+        assert f'<section id="{sec}">' in text
+    for c in claims:
+        assert f'<tr id="claim-{c["id"]}">' in text
+        assert html.escape(c["claim"]) in text
+        assert html.escape(c["evidence"]) in text
+        assert html.escape(c["rule"]) in text
+        assert f'class="verdict v-{c["verdict"].replace(" ", "-")}"' in text
+    for cap in CAPTIONS:
+        assert html.escape(cap) in text
+    assert "&amp; &lt;friends&gt;" in text and "<friends>" not in text  # escaped
+    assert text.count("data:image/png;base64,") == 2
+    inlined = re.findall(r'src="data:image/png;base64,([^"]+)"', text)
+    assert [base64.b64decode(b) for b in inlined] == [
+        (path.parent.parent.parent / n).read_bytes() for n in ("a.png", "b.png")]
+    # every flight appears in each metrics table, the diverged one marked
+    assert text.count('<td class="id">nnmrac-online</td>') == 2 * 4  # 3 groups + "Other"
+    assert "(diverged at 4.5 s)" in text
+    assert "kept &lt;b&gt;" in text  # unknown metric keys are not dropped
+    # headline: best of the row bold (nnmrac-online has the lowest error)
+    assert '<td class="num best">0.025</td>' in text
+    # scenarios rendered readably, nested tables for the disturbance components
+    assert "frequency_rad_s" in text and "Survey with d = sin(3t) &lt;N&gt;." in text
+    # provenance
+    for s in ("quadmrac 9.9.9-test", "1234", "quadmrac reproduce --out &#x27;results dir&#x27;",
+              "2030-01-02T03:04:05+00:00", "42.5", "Python"):
+        assert s in text
+
+
+def test_report_is_self_contained(report):
+    text = report[0].read_text(encoding="utf-8")
+    assert "http://" not in text and "https://" not in text
+    assert "<script" not in text.lower() and "<link" not in text.lower()
+    assert "@import" not in text and "url(" not in text
+    refs = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""", text, flags=re.I)
+    assert refs
+    for ref in refs:
+        assert ref.startswith(("data:image/png;base64,", "#")), ref[:60]
+    assert f'http-equiv="Content-Security-Policy" content="{html.escape(CSP)}"' in text
+
+
+def test_figure_must_be_png(tmp_path):
+    bad = tmp_path / "f.png"
+    bad.write_text("<svg/>")
+    with pytest.raises(ValueError, match="not a PNG"):
+        render_report([], [], [(str(bad), "x")], [], {})
+
+
+def test_empty_report_renders(tmp_path):
+    text = render_report([], [], [], [], {})
+    assert "0 flights" in text and "not recorded" in text
+
+
+# ----- a real browser ------------------------------------------------------------------------
+CHROMIUM_FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--disable-dev-shm-usage", "--enable-logging=stderr", "--v=0",
+    "--host-resolver-rules=MAP * ~NOTFOUND",
+]
+
+
+def chromium() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("CI=true but no chromium / chromium-browser on PATH (.ci/run installs it)")
+        pytest.skip("chromium not installed")
+    return exe
+
+
+def page_requests(netlog_path) -> list[tuple[str, str]]:
+    """(initiator, url) of every URL request in a Chromium net log made on behalf of a page.
+
+    The browser's own background requests (component updater, network time, sign-in) have
+    the initiator "not an origin"; a request of a file:// page has the initiator "null".
+    """
+    text = open(netlog_path, encoding="utf-8").read()
+    try:
+        log = json.loads(text)
+    except json.JSONDecodeError:  # cut short: read the request events line by line
+        found = re.findall(r'"initiator":"([^"]*)"[^\n]*?"url":"([^"]*)"', text)
+        return [(i, u) for i, u in found if i != "not an origin"]
+    start = log["constants"]["logEventTypes"]["URL_REQUEST_START_JOB"]
+    out = []
+    for ev in log["events"]:
+        p = ev.get("params") or {}
+        if ev.get("type") == start and "url" in p and p.get("initiator") != "not an origin":
+            out.append((p.get("initiator"), p["url"]))
+    return out
+
+
+def open_in_chromium(exe, page, tmp_path, tag) -> dict:
+    shot = tmp_path / f"{tag}.png"
+    netlog = tmp_path / f"{tag}-netlog.json"
+    cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / (tag + '-profile')}",
+           f"--log-net-log={netlog}", f"--screenshot={shot}", "--window-size=1200,2000",
+           "--dump-dom", page.resolve().as_uri()]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=90,
+                          stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    console = [ln for ln in proc.stderr.splitlines() if ":CONSOLE" in ln]
+    return {"dom": proc.stdout, "console": console, "shot": shot,
+            "requests": page_requests(netlog), "stderr": proc.stderr}
+
+
+def test_report_in_headless_chromium(report, tmp_path):
+    exe = chromium()
+    path, rows, claims = report
+    got = open_in_chromium(exe, path, tmp_path, "report")
+
+    # (a) a screenshot that is not blank
+    assert got["shot"].is_file(), got["stderr"][-2000:]
+    img = mpimg.imread(got["shot"])[..., :3]
+    assert img.shape[0] >= 1000 and img.shape[1] >= 1000
+    assert img.std() > 0.01
+    assert not np.all(img > 0.99)
+
+    # (b) the DOM has the claims table and the figures; no console message, no request
+    dom = got["dom"]
+    assert 'id="claims-table"' in dom
+    for c in claims:
+        assert f'id="claim-{c["id"]}"' in dom
+    assert dom.count('src="data:image/png;base64,') == 2
+    assert got["console"] == []
+    assert [(i, u) for i, u in got["requests"] if not u.startswith(("file:", "data:"))] == []
+
+
+def test_chromium_checks_catch_a_leaky_page(tmp_path):
+    """The detectors of the test above see real external requests and console errors."""
+    exe = chromium()
+    page = tmp_path / "leaky.html"
+    page.write_text(
+        '<!DOCTYPE html><html><head><link rel="stylesheet" href="https://cdn.invalid/x.css">'
+        '</head><body><p>leaky</p><img src="http://img.invalid/x.png">'
+        '<script>console.error("boom")</script></body></html>', encoding="utf-8")
+    got = open_in_chromium(exe, page, tmp_path, "leaky")
+    urls = {u for _, u in got["requests"]}
+    assert {"https://cdn.invalid/x.css", "http://img.invalid/x.png"} <= urls
+    assert any('"boom"' in ln for ln in got["console"])
+
+
+def test_shipped_scenarios_render():
+    from quadmrac.scenario import load_scenario, scenario_names
+
+    defs = [load_scenario(n).describe() for n in scenario_names()]
+    text = render_report([], [], [], defs, {})
+    for d in defs:
+        assert f'<h3 id="scenario-{html.escape(d["name"])}">' in text
+        assert html.escape(d["description"]) in text
