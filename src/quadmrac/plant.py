@@ -146,11 +146,13 @@ def _derivative(x, w_rotor, p, force, torque, out):
 @njit(cache=True)
 def _rk4_step(x, w_rotor, p, dt, force, torque, out):
     """One RK4 step with rotor speeds, parameters and external force/torque held."""
-    k1 = np.empty(N_STATE)
-    k2 = np.empty(N_STATE)
-    k3 = np.empty(N_STATE)
-    k4 = np.empty(N_STATE)
-    tmp = np.empty(N_STATE)
+    return _rk4_step_work(x, w_rotor, p, dt, force, torque, out, np.empty((5, N_STATE)))
+
+
+@njit(cache=True)
+def _rk4_step_work(x, w_rotor, p, dt, force, torque, out, work):
+    """:func:`_rk4_step` with caller-provided scratch space ``work`` (5, 13): no allocation."""
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     _derivative(x, w_rotor, p, force, torque, k1)
     for i in range(N_STATE):
         tmp[i] = x[i] + 0.5 * dt * k1[i]
@@ -175,8 +177,9 @@ def _rk4_step(x, w_rotor, p, dt, force, torque, out):
 
 @njit(cache=True)
 def _rk4_batch(x, w_rotor, p, dt, force, torque, out):
+    work = np.empty((5, N_STATE))
     for k in range(x.shape[0]):
-        _rk4_step(x[k], w_rotor[k], p[k], dt, force[k], torque[k], out[k])
+        _rk4_step_work(x[k], w_rotor[k], p[k], dt, force[k], torque[k], out[k], work)
     return out
 
 

@@ -29,7 +29,7 @@ from .control import stack as stacks
 from .control.conversion import convert
 from .flightlog import FlightLog
 from .params import N_PARAMS, QuadrotorParams
-from .plant import N_STATE, _rk4_step, controls_from_rotor_speeds, ground_effect_factor
+from .plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
 from .plant import rotor_speeds_from_controls
 
 NA = stacks.mrac.N_ADAPTIVE  # adaptive parameters per axis
@@ -50,6 +50,7 @@ def _fly(pos_law, att_law, online, p_nom, pos_cfg, pos_st, att_cfg, att_st,
          log_x, log_posref, log_qd, log_qref, log_ucmd, log_uapp, log_w, log_adapt):
     x = x0.copy()
     xn = np.empty(N_STATE)
+    work = np.empty((5, N_STATE))
     uv = np.zeros(3)
     q_d = np.zeros(4)
     q_d[0] = 1.0
@@ -113,7 +114,7 @@ def _fly(pos_law, att_law, online, p_nom, pos_cfg, pos_st, att_cfg, att_st,
         if k == n_steps:
             break
         vz_before = x[5]
-        _rk4_step(x, w, p, dt, force[k], torque[k], xn)
+        _rk4_step_work(x, w, p, dt, force[k], torque[k], xn, work)
         finite = True
         for c in range(N_STATE):
             if not np.isfinite(xn[c]):
