@@ -137,3 +137,31 @@ def test_divergence_is_a_logged_result():
 
 def test_stacks_listed():
     assert {"lqr", "mrac"} <= set(STACKS)
+
+
+@pytest.mark.parametrize("controller", ["lqr", "mrac"])
+def test_batch_gives_the_single_flight_results(controller):
+    from quadmrac.simulate import simulate_batch
+
+    base = load_scenario("main-unmatched-fast").with_(duration=6.0)
+    heavy = base.with_(params=base.params.with_(m=0.55))
+    matched = load_scenario("main-matched").with_(duration=6.0)
+    scs = [base, heavy, matched]
+    logs = simulate_batch(scs, controller)
+    for sc, log in zip(scs, logs):
+        single = simulate(sc, controller)
+        assert np.array_equal(log.state, single.state)
+        assert np.array_equal(log.u_applied, single.u_applied)
+        assert log.diverged == single.diverged
+    assert not np.array_equal(logs[0].state, logs[1].state)  # the heavier vehicle differs
+    one = simulate_batch([base], controller)[0]
+    assert np.array_equal(one.state, simulate(base, controller).state)
+
+
+def test_batch_rejects_mixed_settings():
+    from quadmrac.simulate import simulate_batch
+
+    a = load_scenario("helical").with_(duration=2.0)
+    b = a.with_(duration=3.0)
+    with pytest.raises(ValueError, match="n_steps"):
+        simulate_batch([a, b], "lqr")

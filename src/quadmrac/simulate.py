@@ -22,7 +22,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .control import nnmrac
 from .control import stack as stacks
@@ -146,13 +146,19 @@ def _ticks(period: float, dt: float, what: str) -> int:
     return n
 
 
-def simulate(scenario, controller: str, duration: float | None = None,
-             weights=None) -> FlightLog:
-    """Fly ``scenario`` with the controller stack named ``controller``; return its FlightLog.
+# the per-flight arrays of _fly, in its argument order (after the three law flags)
+_ARRAYS = ("p_nom", "pos_cfg", "pos_st", "att_cfg", "att_st",
+           "pW1", "pb1", "pW2", "pb2", "pxmin", "pxmax", "pymin", "pymax",
+           "aW1", "ab1", "aW2", "ab2", "axmin", "axmax", "aymin", "aymax", "att_mem", "x0",
+           "ref_pd", "ref_vd", "ref_yaw", "log_pd", "p_sched", "force", "torque",
+           "log_x", "log_posref", "log_qd", "log_qref", "log_ucmd", "log_uapp", "log_w",
+           "log_adapt")
+_LOGS = ("log_x", "log_posref", "log_qd", "log_qref", "log_ucmd", "log_uapp", "log_w",
+         "log_adapt")
 
-    ``weights`` (neural stacks only): a folder of trained networks, or the dict that
-    :func:`quadmrac.weights.load_weights` returns; default: the networks shipped in the package.
-    """
+
+def _prepare(scenario, controller: str, duration, weights) -> dict:
+    """Everything one flight needs, as arrays and integers (nothing is flown here)."""
     info = stacks.stack_info(controller)
     duration = float(scenario.duration if duration is None else duration)
     if not (np.isfinite(duration) and duration > 0):
@@ -196,40 +202,125 @@ def simulate(scenario, controller: str, duration: float | None = None,
     x0 = np.asarray(scenario.initial_state, dtype=float).copy()
     arrays = stacks.build(controller, params, pos_every * dt, att_every * dt, x0, nets)
     n_log = t_log.size
-    logs = {
-        "log_x": np.zeros((n_log, N_STATE)), "log_posref": np.zeros((n_log, 3)),
-        "log_qd": np.zeros((n_log, 4)), "log_qref": np.zeros((n_log, 3)),
-        "log_ucmd": np.zeros((n_log, 4)), "log_uapp": np.zeros((n_log, 4)),
-        "log_w": np.zeros((n_log, 4)), "log_adapt": np.zeros((n_log, 6 * NA)),
-    }
-    wall0 = time.perf_counter()
-    n_filled, status, k_end = _fly(
-        info.position_law, info.attitude_law, info.online, arrays["p_nom"], arrays["pos_cfg"],
-        arrays["pos_st"], arrays["att_cfg"], arrays["att_st"], *arrays["pos_net"],
-        arrays["lr"], *arrays["att_nets"], arrays["att_mem"], arrays["u_lim"],
-        x0, dt, n_steps, pos_every,
-        att_every, log_every, np.ascontiguousarray(ref.pos), np.ascontiguousarray(ref.vel),
-        np.ascontiguousarray(ref.yaw), np.ascontiguousarray(ref_log.pos), p_sched, force,
-        torque, **logs)
-    wall = time.perf_counter() - wall0
+    a = {"p_nom": arrays["p_nom"], "pos_cfg": arrays["pos_cfg"], "pos_st": arrays["pos_st"],
+         "att_cfg": arrays["att_cfg"], "att_st": arrays["att_st"], "att_mem": arrays["att_mem"],
+         "x0": x0, "ref_pd": np.ascontiguousarray(ref.pos), "ref_vd": np.ascontiguousarray(ref.vel),
+         "ref_yaw": np.ascontiguousarray(ref.yaw), "log_pd": np.ascontiguousarray(ref_log.pos),
+         "p_sched": p_sched, "force": force, "torque": torque,
+         "log_x": np.zeros((n_log, N_STATE)), "log_posref": np.zeros((n_log, 3)),
+         "log_qd": np.zeros((n_log, 4)), "log_qref": np.zeros((n_log, 3)),
+         "log_ucmd": np.zeros((n_log, 4)), "log_uapp": np.zeros((n_log, 4)),
+         "log_w": np.zeros((n_log, 4)), "log_adapt": np.zeros((n_log, 6 * NA))}
+    for name, arr in zip(("pW1", "pb1", "pW2", "pb2", "pxmin", "pxmax", "pymin", "pymax"),
+                         arrays["pos_net"]):
+        a[name] = arr
+    for name, arr in zip(("aW1", "ab1", "aW2", "ab2", "axmin", "axmax", "aymin", "aymax"),
+                         arrays["att_nets"]):
+        a[name] = arr
+    return {"info": info, "arrays": a, "lr": arrays["lr"], "u_lim": arrays["u_lim"], "dt": dt,
+            "n_steps": n_steps, "pos_every": pos_every, "att_every": att_every,
+            "log_every": log_every, "t_log": t_log, "ref_log": ref_log, "dist": dist,
+            "duration": duration, "params": params, "scenario": scenario.name,
+            "controller": controller}
 
+
+def _call(prep: dict, a: dict):
+    """_fly on one prepared flight (``a``: its arrays, or one slice of a batch's)."""
+    info = prep["info"]
+    args = [a[n] for n in _ARRAYS]
+    head, nets_p, nets_a, rest = args[:5], args[5:13], args[13:22], args[22:]
+    return _fly(info.position_law, info.attitude_law, info.online, *head, *nets_p, prep["lr"],
+                *nets_a, prep["u_lim"], rest[0], prep["dt"], prep["n_steps"], prep["pos_every"],
+                prep["att_every"], prep["log_every"], *rest[1:])
+
+
+def _finish(prep: dict, a: dict, n_filled: int, status: int, k_end: int, wall: float) -> FlightLog:
+    info, dt, dist = prep["info"], prep["dt"], prep["dist"]
+    t_log, ref_log = prep["t_log"], prep["ref_log"]
     sl = slice(0, n_filled)
-    names = stacks.adaptive_names(controller)
-    adapt = logs["log_adapt"][sl]
     cols = []
     if info.position_law in (stacks.LAW_MRAC, stacks.LAW_NN):
         cols += list(range(3 * NA))
     if info.attitude_law == stacks.LAW_MRAC:
         cols += list(range(3 * NA, 6 * NA))
     return FlightLog(
-        t=t_log[sl], state=logs["log_x"][sl], pos_des=ref_log.pos[sl], vel_des=ref_log.vel[sl],
-        yaw_des=ref_log.yaw[sl], pos_ref=logs["log_posref"][sl], q_des=logs["log_qd"][sl],
-        q_ref=logs["log_qref"][sl], u_cmd=logs["log_ucmd"][sl], u_applied=logs["log_uapp"][sl],
-        rotor_speeds=logs["log_w"][sl],
+        t=t_log[sl], state=a["log_x"][sl], pos_des=ref_log.pos[sl], vel_des=ref_log.vel[sl],
+        yaw_des=ref_log.yaw[sl], pos_ref=a["log_posref"][sl], q_des=a["log_qd"][sl],
+        q_ref=a["log_qref"][sl], u_cmd=a["log_ucmd"][sl], u_applied=a["log_uapp"][sl],
+        rotor_speeds=a["log_w"][sl],
         force_dist=dist.force(t_log[sl]) if dist is not None else np.zeros((n_filled, 3)),
         torque_dist=dist.torque(t_log[sl]) if dist is not None else np.zeros((n_filled, 3)),
-        adaptive=adapt[:, cols], adaptive_names=names, scenario=scenario.name,
-        controller=controller, duration_s=duration, max_control=params.max_control,
-        diverged=status != 0, diverged_time=(k_end * dt if status else None),
+        adaptive=a["log_adapt"][sl][:, cols], adaptive_names=stacks.adaptive_names(prep["controller"]),
+        scenario=prep["scenario"], controller=prep["controller"], duration_s=prep["duration"],
+        max_control=prep["params"].max_control, diverged=status != 0,
+        diverged_time=(k_end * dt if status else None),
         diverged_reason=DIVERGENCE_REASONS[status], wall_s=wall,
     )
+
+
+def simulate(scenario, controller: str, duration: float | None = None,
+             weights=None) -> FlightLog:
+    """Fly ``scenario`` with the controller stack named ``controller``; return its FlightLog.
+
+    ``weights`` (neural stacks only): a folder of trained networks, or the dict that
+    :func:`quadmrac.weights.load_weights` returns; default: the networks shipped in the package.
+    """
+    prep = _prepare(scenario, controller, duration, weights)
+    wall0 = time.perf_counter()
+    n_filled, status, k_end = _call(prep, prep["arrays"])
+    return _finish(prep, prep["arrays"], n_filled, status, k_end, time.perf_counter() - wall0)
+
+
+@njit(cache=True, parallel=True)
+def _fly_batch(pos_law, att_law, online, lr, u_lim, dt, n_steps, pos_every, att_every,
+               log_every, p_nom, pos_cfg, pos_st, att_cfg, att_st, pW1, pb1, pW2, pb2, pxmin, pxmax, pymin, pymax, aW1, ab1, aW2, ab2, axmin, axmax, aymin, aymax, att_mem, x0, ref_pd, ref_vd, ref_yaw, log_pd, p_sched, force, torque, log_x, log_posref, log_qd, log_qref, log_ucmd, log_uapp, log_w, log_adapt,
+               out):
+    """_fly for each flight of a batch (leading axis), spread over the cores."""
+    for i in prange(x0.shape[0]):
+        n, st, ke = _fly(pos_law, att_law, online, p_nom[i], pos_cfg[i], pos_st[i], att_cfg[i], att_st[i],
+                         pW1[i], pb1[i], pW2[i], pb2[i], pxmin[i], pxmax[i], pymin[i], pymax[i], lr,
+                         aW1[i], ab1[i], aW2[i], ab2[i], axmin[i], axmax[i], aymin[i], aymax[i], att_mem[i], u_lim, x0[i], dt, n_steps, pos_every,
+                         att_every, log_every, ref_pd[i], ref_vd[i], ref_yaw[i], log_pd[i], p_sched[i], force[i], torque[i], log_x[i], log_posref[i], log_qd[i], log_qref[i], log_ucmd[i], log_uapp[i], log_w[i], log_adapt[i])
+        out[i, 0] = n
+        out[i, 1] = st
+        out[i, 2] = ke
+    return out
+
+
+def simulate_batch(scenarios, controller: str, duration: float | None = None,
+                   weights=None) -> list[FlightLog]:
+    """Fly many vehicles in one call: one scenario each (different parameters, disturbances,
+    uncertainty, initial states, trajectories), all with the same controller, time step,
+    rates and duration. The flights run in parallel threads; each gives exactly the FlightLog
+    that :func:`simulate` gives for it alone.
+    """
+    from .weights import load_weights
+
+    if not scenarios:
+        raise ValueError("simulate_batch needs at least one scenario")
+    info = stacks.stack_info(controller)
+    if info.neural and not isinstance(weights, dict):
+        weights = load_weights(weights)
+    preps = [_prepare(sc, controller, duration, weights) for sc in scenarios]
+    keys = ("dt", "n_steps", "pos_every", "att_every", "log_every", "lr", "u_lim")
+    first = preps[0]
+    for k, pr in enumerate(preps[1:], 1):
+        for key in keys:
+            if pr[key] != first[key]:
+                raise ValueError(f"simulate_batch: scenario {k} ({pr['scenario']}) has another "
+                                 f"{key} ({pr[key]!r}) than scenario 0 ({first[key]!r})")
+    n_sched = max(pr["arrays"]["p_sched"].shape[0] for pr in preps)
+    stacked = {}
+    for name in _ARRAYS:
+        parts = [pr["arrays"][name] for pr in preps]
+        if name == "p_sched":
+            parts = [np.broadcast_to(a, (n_sched, a.shape[1])) for a in parts]
+        stacked[name] = np.ascontiguousarray(np.stack(parts))
+    out = np.zeros((len(preps), 3), dtype=np.int64)
+    wall0 = time.perf_counter()
+    _fly_batch(info.position_law, info.attitude_law, info.online, first["lr"], first["u_lim"],
+               first["dt"], first["n_steps"], first["pos_every"], first["att_every"],
+               first["log_every"], *[stacked[n] for n in _ARRAYS], out)
+    wall = (time.perf_counter() - wall0) / len(preps)
+    return [_finish(pr, {n: stacked[n][i] for n in _LOGS}, int(out[i, 0]), int(out[i, 1]),
+                    int(out[i, 2]), wall) for i, pr in enumerate(preps)]
