@@ -28,12 +28,7 @@ from ..params import QuadrotorParams
 from . import lqr, mrac, nnmrac
 from .conversion import body_moments, convert
 from .reference import ATTITUDE_MODEL, POSITION_MODEL
-try:  # TEMPORARY while control/rnnstr.py is being written
-    from .rnnstr import rnnstr_step
-except ImportError:  # pragma: no cover
-    @njit(cache=False)
-    def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev, u_lim):
-        return 0.0
+from .rnnstr import rnnstr_step
 
 LAW_LQR, LAW_MRAC, LAW_NN, LAW_RNNSTR = 0, 1, 2, 3
 

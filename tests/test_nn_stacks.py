@@ -1,0 +1,51 @@
+"""The neural stacks in flight (issue 4): all five scenarios, the online rule, a drift test."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmrac.disturbances import ParameterSchedule
+from quadmrac.metrics import flight_metrics
+from quadmrac.plant import hover_state
+from quadmrac.scenario import Scenario, load_scenario, scenario_names
+from quadmrac.simulate import simulate
+from quadmrac.training import Excitation
+from quadmrac.weights import load_weights
+
+
+@pytest.fixture(scope="module")
+def nets():
+    return load_weights()
+
+
+@pytest.mark.parametrize("name", scenario_names())
+@pytest.mark.parametrize("controller", ["nnmrac-offline", "nnmrac-online"])
+def test_neural_stacks_fly_all_scenarios(nets, name, controller):
+    sc = load_scenario(name)
+    log = simulate(sc, controller, weights=nets)
+    assert not log.diverged, (log.diverged_time, log.diverged_reason)
+    assert np.all(np.isfinite(log.state)) and np.all(np.isfinite(log.adaptive))
+    err = np.linalg.norm(log.state[:, :3] - log.pos_des, axis=1)
+    assert err.max() < 20.0
+
+
+def test_online_changes_the_network_offline_does_not(nets):
+    sc = load_scenario("main-unmatched-fast").with_(duration=20.0)
+    pos_before = [a.copy() for a in nets["position"].arrays()]
+    off = simulate(sc, "nnmrac-offline", weights=nets)
+    on = simulate(sc, "nnmrac-online", weights=nets)
+    # the flight works on copies: the loaded networks are never changed
+    assert all(np.array_equal(a, b) for a, b in zip(pos_before, nets["position"].arrays()))
+    # offline parameters are a function of the inputs only; online ones differ from them
+    assert not np.allclose(off.adaptive, on.adaptive)
+    assert on.adaptive.shape == off.adaptive.shape == (len(on), 9)
+
+
+def test_attitude_runs_at_the_networks_sample_time(nets):
+    sc = load_scenario("helical").with_(duration=2.0)
+    log = simulate(sc, "nnmrac-offline", weights=nets)
+    # U2..U4 are held for 0.05 s (20 Hz) while the log runs at 50 Hz
+    u = log.u_cmd[:, 1]
+    changes = np.count_nonzero(np.diff(u) != 0)
+    assert changes <= int(2.0 / nets["attitude_sample_time"]) + 1
