@@ -49,3 +49,21 @@ def test_attitude_runs_at_the_networks_sample_time(nets):
     u = log.u_cmd[:, 1]
     changes = np.count_nonzero(np.diff(u) != 0)
     assert changes <= int(2.0 / nets["attitude_sample_time"]) + 1
+
+
+@pytest.mark.parametrize("seed", [101, 102, 103])
+def test_drift_online_beats_offline(nets, seed):
+    """Translational drag growing 10 %/s and rotational 1 %/s (as main-matched) on an
+    excitation path the networks were not trained on (training used seed 0's paths).
+    Measured model-following RMSE, online vs offline: 0.547 vs 0.640, 0.478 vs 0.529,
+    0.532 vs 0.642 m."""
+    tr = Excitation(np.random.default_rng(seed))
+    sc = Scenario(name="drift", trajectory=tr, duration=60.0,
+                  initial_state=tuple(hover_state(tr.centre)),
+                  uncertainty=ParameterSchedule(inertia_factor=1.0, drag_rate=0.1,
+                                                rot_drag_rate=0.01))
+    off = flight_metrics(simulate(sc, "nnmrac-offline", weights=nets), sc.params.w_max)
+    on = flight_metrics(simulate(sc, "nnmrac-online", weights=nets), sc.params.w_max)
+    assert not off["diverged"] and not on["diverged"]
+    assert on["rmse_model_following_m"] < 0.95 * off["rmse_model_following_m"]
+    assert on["rmse_position_m"] < off["rmse_position_m"]

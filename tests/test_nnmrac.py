@@ -19,7 +19,7 @@ def _setup(seed=0):
     kp = lqr.position_gain(P)
     cfg = np.stack([mrac.axis_config(kp[i, 2 * i:2 * i + 2], POSITION_MODEL,
                                      mrac.POSITION_GAINS, 0.01) for i in range(3)])
-    st = np.stack([mrac.axis_initial_state((0.0, 0.0)) for _ in range(3)])
+    st = np.stack([nnmrac.axis_initial_state((0.0, 0.0)) for _ in range(3)])
     return net, cfg, st
 
 

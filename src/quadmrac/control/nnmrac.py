@@ -15,11 +15,13 @@ Offline (``nnmrac-offline``): the network is trained on 5000 samples of these in
 parameters the conventional MRAC's laws produced, logged while MRAC flew excitation paths
 (:mod:`quadmrac.training`), then frozen.
 
-Online (``nnmrac-online``): at each position tick the Lyapunov laws of eq. 37 are evaluated
-on the current signals; their step, h * (law), is the error of the network's output
-(e_o = target - output with target = output + h * law). When max |e_o| > 0.0005 (section III-E)
-one back-propagation step (eq. 54-55, corrected) moves the weights so the network output
-follows the laws; below the threshold nothing changes (a dead zone). The step is normalised
+Online (``nnmrac-online``): the conventional adaptation laws (eq. 37) keep running in flight as
+the teacher. Their parameters theta_T start at the network's first output and are integrated
+with the laws at every position tick (same projection box). The network's output error is
+e_o = theta_T - theta_NN; when max |e_o| > 0.0005 (section III-E) one back-propagation step
+(eq. 54-55, corrected) moves the weights toward the teacher, below it nothing changes (a dead
+zone). An earlier version took the laws' per-tick step h * law as the error; that step is
+mostly below 0.0005, so the threshold blocked nearly every update. The step is normalised
 (normalised LMS): the learning rate is divided by the largest squared gradient norm of an
 output with respect to the weights, so that ``ONLINE_LEARNING_RATE`` is the fraction of the
 way to the target the output moves in one update (0.5: half way). A fixed rate in weight
@@ -47,10 +49,23 @@ def features(pos_des, vel_des, pos, vel, pos_ref) -> np.ndarray:
     return np.stack(parts, axis=2).reshape(len(pos), N_IN)
 
 
+S_TEACHER = mrac.N_STATE  # teacher parameters [k_r, theta_sdot, theta_1] after the MRAC state
+N_STATE = mrac.N_STATE + 3
+
+
+def axis_initial_state(x0=(0.0, 0.0)) -> np.ndarray:
+    """The MRAC axis state plus the teacher's parameters (NaN: not started yet)."""
+    return np.concatenate([mrac.axis_initial_state(x0), np.full(3, np.nan)])
+
+
 @njit(cache=True)
 def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_max,
                        lr, x, pd, vd, uv, xin, yout, err):
-    """One tick of the network MRAC on x, y, z: writes ``uv``; updates weights if online."""
+    """One tick of the network MRAC on x, y, z: writes ``uv``; updates weights if online.
+
+    ``st`` rows: the MRAC axis state (x_m, and the parameters in use, for the log) followed by
+    the teacher's parameters (online only).
+    """
     for i in range(3):
         xin[4 * i] = pd[i] - x[i]
         xin[4 * i + 1] = x[3 + i]
@@ -71,11 +86,17 @@ def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_m
         cmd = r - s
         uv[i] = (c[mrac.C_KX] + kr) * cmd - c[mrac.C_KX + 1] * sdot + tsd * sdot + t1
         if online:
+            tp = st[i, S_TEACHER:S_TEACHER + 3]
+            if np.isnan(tp[0]):  # first tick: the teacher starts where the network is
+                tp[0], tp[1], tp[2] = kr, tsd, t1
             h = c[mrac.C_H]
             sig = e0 * c[mrac.C_PB] + e1 * c[mrac.C_PB + 1]
-            err[3 * i] = -h * c[mrac.C_GR] * cmd * sig
-            err[3 * i + 1] = -h * c[mrac.C_GT] * sdot * sig
-            err[3 * i + 2] = -h * c[mrac.C_GT + 1] * sig
+            tp[0] = min(max(tp[0] - h * c[mrac.C_GR] * cmd * sig, c[mrac.C_KRMIN]), c[mrac.C_KRMAX])
+            tp[1] = min(max(tp[1] - h * c[mrac.C_GT] * sdot * sig, -c[mrac.C_THB]), c[mrac.C_THB])
+            tp[2] = min(max(tp[2] - h * c[mrac.C_GT + 1] * sig, -c[mrac.C_THB + 1]),
+                        c[mrac.C_THB + 1])
+            for k in range(3):
+                err[3 * i + k] = tp[k] - yout[3 * i + k]
         mrac.ref_model_step(c, st[i, mrac.S_XM:mrac.S_XM + 2], r)
     if online:
         ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,

@@ -99,8 +99,8 @@ def build(name: str, params: QuadrotorParams, pos_h: float, att_h: float,
     att_cfg = np.stack([mrac.axis_config(ka[i, 2 * i:2 * i + 2], ATTITUDE_MODEL,
                                          mrac.ATTITUDE_GAINS, att_h) for i in range(3)])
     q = x0[6:10] if x0[6] >= 0 else -x0[6:10]
-    pos_st = np.stack([mrac.axis_initial_state((x0[i], 0.0))
-                       for i in range(3)])
+    init = nnmrac.axis_initial_state if info.position_law == LAW_NN else mrac.axis_initial_state
+    pos_st = np.stack([init((x0[i], 0.0)) for i in range(3)])
     att_st = np.stack([mrac.axis_initial_state((q[1 + i], 0.0))
                        for i in range(3)])
     out = {"p_nom": params.to_array(), "pos_cfg": pos_cfg, "pos_st": pos_st,
