@@ -134,10 +134,7 @@ def position_update(law, p_nom, cfg, st, x, pd, vd, yaw_d, uv, q_d):
 @njit(cache=True)
 def attitude_update(law, p_nom, cfg, st, x, q_d, v, u_out):
     """Attitude law at one tick: writes [U2, U3, U4] into u_out[1:4]."""
-    sgn = 1.0 if x[6] >= 0.0 else -1.0
-    q = np.empty(4)
-    for i in range(4):
-        q[i] = sgn * x[6 + i]
+    q = _measured_quaternion(x)
     wx, wy, wz = x[10], x[11], x[12]
     # q_vec' = 1/2 (q0 w + q_v x w)  (eq. 7)
     qd1 = 0.5 * (q[0] * wx + q[2] * wz - q[3] * wy)
@@ -151,6 +148,22 @@ def attitude_update(law, p_nom, cfg, st, x, q_d, v, u_out):
         else:
             v[i] = cfg[i, mrac.C_KX] * (r - s) - cfg[i, mrac.C_KX + 1] * sdot
             mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], r)
+    _apply_moments(q, v, p_nom, u_out)
+
+
+@njit(cache=True)
+def _measured_quaternion(x):
+    """The plant's quaternion with the sign that makes q0 >= 0 (q and -q are one attitude)."""
+    sgn = 1.0 if x[6] >= 0.0 else -1.0
+    q = np.empty(4)
+    for i in range(4):
+        q[i] = sgn * x[6 + i]
+    return q
+
+
+@njit(cache=True)
+def _apply_moments(q, v, p_nom, u_out):
+    """[U2, U3, U4] = J G(q)^-1 J^-1 V into u_out[1:4]."""
     m = np.empty(3)
     body_moments(q, v, p_nom, m)
     u_out[1] = m[0]
@@ -162,10 +175,7 @@ def attitude_update(law, p_nom, cfg, st, x, q_d, v, u_out):
 def rnnstr_attitude_update(p_nom, cfg, st, mem, W1, b1, W2, b2, x_min, x_max, y_min, y_max, u_lim,
                            x, q_d, v, u_out):
     """RNN-STR attitude law at one tick (its networks' sample time): writes u_out[1:4]."""
-    sgn = 1.0 if x[6] >= 0.0 else -1.0
-    q = np.empty(4)
-    for i in range(4):
-        q[i] = sgn * x[6 + i]
+    q = _measured_quaternion(x)
     for i in range(3):
         y, r = q[1 + i], q_d[1 + i]
         v[i] = rnnstr_step(W1[i], b1[i], W2[i], b2[i], x_min[i], x_max[i], y_min[i], y_max[i],
@@ -173,8 +183,4 @@ def rnnstr_attitude_update(p_nom, cfg, st, mem, W1, b1, W2, b2, x_min, x_max, y_
         mem[i, 0] = y
         mem[i, 1] = v[i]
         mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], r)
-    m = np.empty(3)
-    body_moments(q, v, p_nom, m)
-    u_out[1] = m[0]
-    u_out[2] = m[1]
-    u_out[3] = m[2]
+    _apply_moments(q, v, p_nom, u_out)
