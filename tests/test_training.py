@@ -101,3 +101,15 @@ def test_fly_with_corrupt_weights_exits_2(tmp_path):
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "position_ffnn.npz" in r.stderr
     assert not out.exists()
+
+
+def test_attitude_training_reproduces_shipped_q1():
+    plant, ctrl, report = rnnstr.train_axis(0, P, DEFAULT_SEED)
+    shipped_p, pmeta = load_ffnn(W.shipped_dir() / W.plant_name("q1"))
+    shipped_c, cmeta = load_ffnn(W.shipped_dir() / W.ctrl_name("q1"))
+    assert report["plant_test_mse"] == pytest.approx(pmeta["plant_test_mse"], rel=1e-6)
+    assert report["test_rmse_true"] == pytest.approx(cmeta["test_rmse_true"], rel=1e-6)
+    for x, y in zip(plant.arrays(), shipped_p.arrays()):
+        assert np.allclose(x, y, rtol=1e-6, atol=1e-9)
+    for x, y in zip(ctrl.arrays(), shipped_c.arrays()):
+        assert np.allclose(x, y, rtol=1e-6, atol=1e-9)

@@ -95,10 +95,11 @@ def reproduce(out, quick, jobs, weights) -> None:
     """The paper's experiments: 5 scenarios x 4 controllers -> metrics, figures, claims, report."""
     from tqdm import tqdm
 
-    from .experiments import CONTROLLERS, SCENARIOS, reproduce as run
+    from .experiments import CONTROLLERS, SCENARIOS, check_inputs, reproduce as run
 
     if jobs is not None and jobs < 1:
         raise UsageError(f"--jobs must be an integer >= 1, got {jobs}")
+    check_inputs(out, weights)
     cmd = "quadmrac " + " ".join(sys.argv[1:]) if sys.argv[1:] else "quadmrac reproduce"
     with tqdm(total=len(SCENARIOS) * len(CONTROLLERS), desc="flights", unit="flight") as bar:
         res = run(out, quick=quick, jobs=jobs, weights=weights, progress=bar.update, command=cmd)

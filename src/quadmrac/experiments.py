@@ -173,16 +173,21 @@ def make_figures(logs: dict, outdir: Path) -> list[tuple[str, str]]:
     return figs
 
 
+def check_inputs(out, weights=None) -> Path:
+    """Fail early, before any output or progress bar: the weights and the output folder."""
+    from .weights import load_weights
+
+    load_weights(weights)
+    return check_output_dir(out, "report.html")
+
+
 def reproduce(out="results", quick: bool = False, jobs: int | None = None, weights=None,
               progress=None, command: str = "quadmrac reproduce") -> dict:
     """Run the experiment matrix and write every output; returns a summary dict."""
     from .claims import evaluate_claims, save_claims
     from .report import build_report
     from .scenario import load_scenario
-    from .weights import load_weights
-
-    load_weights(weights)  # fail early, before any output, on bad weights
-    out = check_output_dir(out, "report.html")
+    out = check_inputs(out, weights)
     t0 = time.perf_counter()
     duration = QUICK_DURATION if quick else None
     rows, logs = run_matrix(duration=duration, weights=weights, jobs=jobs, progress=progress)
