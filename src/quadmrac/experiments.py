@@ -26,6 +26,7 @@ import os
 import platform
 import shutil
 import sys
+import textwrap
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -159,7 +160,7 @@ def make_figures(logs: dict, outdir: Path) -> list[tuple[str, str]]:
             ctrl = PROPOSED if PROPOSED in controllers else controllers[-1]
             sel = [logs[(scen, ctrl)]]
             who = ctrl
-        fig = kinds[kind](sel, title=f"Fig. {num} ({scen}, {who}): {caption}")
+        fig = kinds[kind](sel, title=textwrap.fill(f"Fig. {num} ({scen}, {who}): {caption}", 80))
         path = plots.save_figure(fig, outdir / f"fig{num:02d}_{scen}_{kind}.png")
         figs.append((str(path), f"Figure {num} of the paper, reproduced: {caption} "
                                 f"[scenario {scen}, {who}]."))
