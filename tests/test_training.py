@@ -45,11 +45,11 @@ def test_position_data_spec():
 
 def test_shipped_position_network_fits_held_out_data():
     net, meta = load_ffnn(W.shipped_dir() / W.POSITION)
-    # measured test MSE 7.7e-4 against a target variance of 2.8e-3 (R^2 about 0.72): the
+    # measured test MSE 1.76e-2 against a target variance of 4.7e-2 (R^2 about 0.63): the
     # adapted parameters depend on the flight's history, which 12 instantaneous inputs only
     # partly reveal
-    assert meta["mse"]["test"] < 1.2e-3
-    # On fresh excitation paths (seeds 7, 8, 9) the MSE is 1.3-1.4 times the targets' own
+    assert meta["mse"]["test"] < 2.5e-2
+    # On fresh excitation paths (seeds 7, 8) the MSE is 1.45-1.75 times the targets' own
     # variance: the network does NOT generalise to flights it has not seen (the test split
     # above interpolates within the training flights). Recorded, not hidden: docs/paper-map.md.
     X, Y, _ = generate_position_data(P, 7, n_samples=2000)
@@ -113,3 +113,11 @@ def test_attitude_training_reproduces_shipped_q1():
         assert np.allclose(x, y, rtol=1e-6, atol=1e-9)
     for x, y in zip(ctrl.arrays(), shipped_c.arrays()):
         assert np.allclose(x, y, rtol=1e-6, atol=1e-9)
+
+
+def test_train_refuses_a_folder_that_is_not_weights(tmp_path):
+    (tmp_path / "notes.txt").write_text("keep me")
+    r = subprocess.run([sys.executable, "-c", "from quadmrac.cli import main; main()", "train",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "position_ffnn.json" in r.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]

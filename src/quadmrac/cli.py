@@ -69,19 +69,23 @@ def train(out, seed, no_figures) -> None:
 
     if seed < 0:
         raise UsageError(f"--seed must be an integer >= 0, got {seed}")
+    from .flightlog import check_output_dir
+
+    check_output_dir(out, "position_ffnn.json")
     with tqdm(total=N_EXCITATION_FLIGHTS + 3, desc="training", unit="step") as bar:
         summary = train_all(out, seed=seed, progress=bar.update, figures=not no_figures)
-    click.echo(f"{'network':<22} {'train MSE':>11} {'val MSE':>11} {'test MSE':>11}  extra")
+    fmt = lambda v: f"{v:11.3e}" if isinstance(v, (int, float)) else f"{'-':>11}"  # noqa: E731
+    click.echo(f"{'network':<22} {'train MSE':>11} {'val MSE':>11} {'test MSE':>11}")
     for name, meta in summary.items():
-        mse = meta.get("mse") or {}
-        tr = mse.get("train", meta.get("plant_train_mse"))
-        va = mse.get("val", meta.get("plant_val_mse"))
-        te = mse.get("test", meta.get("plant_test_mse"))
-        extra = ""
-        if "test_rmse_true" in meta:
-            extra = f"tracking RMSE vs eq. 53, true eq. 27 in the loop: {meta['test_rmse_true']:.4g}"
-        fmt = lambda v: f"{v:11.3e}" if isinstance(v, (int, float)) else f"{'-':>11}"
-        click.echo(f"{name:<22} {fmt(tr)} {fmt(va)} {fmt(te)}  {extra}")
+        if "mse" in meta:  # the position network
+            m = meta["mse"]
+            click.echo(f"{name:<22} {fmt(m['train'])} {fmt(m['val'])} {fmt(m['test'])}")
+        else:  # one attitude axis: its plant model, then its controller
+            plant = name.replace("_ctrl", "_plant")
+            click.echo(f"{plant:<22} {fmt(meta['plant_train_mse'])} {fmt(meta['plant_val_mse'])}"
+                       f" {fmt(meta['plant_test_mse'])}  (one-step prediction)")
+            click.echo(f"{name:<22} tracking RMSE vs eq. 53 with the true eq. 27 in the loop: "
+                       f"{meta['test_rmse_true']:.3e}")
     click.echo(f"wrote {out}/")
 
 

@@ -56,9 +56,9 @@ PAPER_FIGURES = [
     (23, "main-matched", "quaternion", "Rotation tracking in the presence of matched uncertainties"),
     (24, "main-matched", "control", "Control efforts in the presence of matched uncertainties"),
     (25, "main-unmatched-fast", "error",
-     "Tracking performance for quickly varying disturbance for case-1 (d = sin 3t), all controllers"),
+     "Tracking performance for quickly varying disturbance for case-1 (d = sin 3t)"),
     (26, "main-unmatched-slow", "error",
-     "Tracking performance for slowly varying disturbance for case-2 (d = sin 0.03t), all controllers"),
+     "Tracking performance for slowly varying disturbance for case-2 (d = sin 0.03t)"),
 ]
 
 
@@ -188,6 +188,7 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
     from .claims import evaluate_claims, save_claims
     from .report import build_report
     from .scenario import load_scenario
+    from .weights import load_weights
     out = check_inputs(out, weights)
     t0 = time.perf_counter()
     duration = QUICK_DURATION if quick else None
@@ -200,7 +201,11 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
         claims = evaluate_claims(rows)
         save_claims(tmp / "claims.md", claims)
         wall = time.perf_counter() - t0
-        meta = {"version": __version__, "command": command, "seed": 0, "quick": quick,
+        nets = load_weights(weights)
+        meta = {"version": __version__, "command": command,
+                "seed": {"scenarios": {s: load_scenario(s).seed for s in SCENARIOS},
+                         "networks": nets["position_meta"].get("seed")},
+                "quick": quick,
                 "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "wall_s": wall,
                 "machine": f"{platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}",
                 "weights": str(weights or "shipped")}

@@ -1,7 +1,10 @@
 """Offline training of every network (sections III-B-2 and III-D) and `quadmrac train`.
 
 Position (FFNN-MRAC): the conventional MRAC stack flies ``N_EXCITATION_FLIGHTS`` excitation
-paths (smooth random sums of sines around a hover point at 5 m; never the test scenarios). The
+paths (smooth random sums of sines around a hover point at 6 m, +-6 m horizontally and +-3 m
+vertically, so that speeds reach the survey's 2 m/s and the helix's 1 m/s climb; never the
+test scenarios). A first version stayed within +-1.5 m/s, and nearly every sample of the
+test flights then lay outside the network's training range. The
 adaptation-law inputs (control/nnmrac.py's 12 features) and outputs (the 9 adapted
 parameters) are logged at 50 Hz and 5000 samples are taken evenly from them. A 12-10-9 FFNN is
 trained on them with Levenberg-Marquardt and early stopping (70/15/15).
@@ -41,7 +44,7 @@ class Excitation(Trajectory):
 
     name = "excitation"
 
-    def __init__(self, rng: np.random.Generator, centre=(0.0, 0.0, 5.0), amplitude=(3.0, 3.0, 1.5),
+    def __init__(self, rng: np.random.Generator, centre=(0.0, 0.0, 6.0), amplitude=(6.0, 6.0, 3.0),
                  n_sines: int = 3, w_range=(0.1, 0.8), fade: float = 5.0):
         self.centre = np.asarray(centre, dtype=float)
         self.amp = rng.uniform(0.3, 1.0, (3, n_sines)) * np.asarray(amplitude)[:, None] / n_sines

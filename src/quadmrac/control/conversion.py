@@ -16,7 +16,7 @@ zero; q1, q2 solve eq. 49 with the signs of our convention. The paper's literal 
 unit as long as eq. 48's radicand is >= 0, but it is exact for the transposed rotation (its
 thrust tilts the wrong way in a physical convention) and its radicand turns negative for
 headings near +-180 deg with tilt; this form has neither problem. psi_d is wrapped into
-(-pi, pi] so that q0 >= 0, the sign the attitude laws use for the measured quaternion.
+[-pi, pi) so that q0 >= 0, the sign the attitude laws use for the measured quaternion.
 
 Two limits the paper does not state keep the cascade safe (docs/paper-map.md):
 - a downward total force (Uz + m g <= 0) has no upright solution: the vertical component is

@@ -56,6 +56,12 @@ STACKS = {
     "nnmrac-online": StackInfo("nnmrac-online", LAW_NN, LAW_RNNSTR,
                                "FFNN-MRAC position updated online (eq. 54-55) + RNN-STR attitude",
                                online=True),
+    # ablations (not in the paper's matrix): which half of a neural stack makes the difference
+    "nnmrac-online+mrac-att": StackInfo("nnmrac-online+mrac-att", LAW_NN, LAW_MRAC,
+                                        "ablation: online FFNN-MRAC position + MRAC attitude",
+                                        online=True),
+    "mrac+rnnstr-att": StackInfo("mrac+rnnstr-att", LAW_MRAC, LAW_RNNSTR,
+                                 "ablation: MRAC position + RNN-STR attitude"),
 }
 
 
