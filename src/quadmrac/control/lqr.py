@@ -11,6 +11,8 @@ the state toward the desired one.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
@@ -19,10 +21,16 @@ from ..params import QuadrotorParams
 
 def axis_gain(b: float, q: float = 1.0, r: float = 1.0) -> np.ndarray:
     """k = R^-1 B^T P for z_dot = [[0,1],[0,0]] z + [0, b] u, Q = q I, R = r."""
+    return np.array(_axis_gain(float(b), float(q), float(r)))
+
+
+@lru_cache(maxsize=1024)
+def _axis_gain(b: float, q: float, r: float) -> tuple[float, float]:
     a = np.array([[0.0, 1.0], [0.0, 0.0]])
     bm = np.array([[0.0], [b]])
     p = solve_continuous_are(a, bm, q * np.eye(2), np.array([[r]]))
-    return (bm.T @ p / r).ravel()
+    k = (bm.T @ p / r).ravel()
+    return float(k[0]), float(k[1])
 
 
 def _block(gains: list[np.ndarray]) -> np.ndarray:

@@ -27,6 +27,7 @@ parameters bounded (``kr_bounds``, ``theta_bound``): the paper's laws have no su
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -66,13 +67,18 @@ ATTITUDE_GAINS = MracGains(2.0, (2.0, 2.0), (-0.98, 2.0), (2.0, 0.3))
 
 def lyapunov_P(model: ReferenceModel) -> np.ndarray:
     """P of A_m^T P + P A_m = -I."""
+    return _lyapunov_P(model).copy()
+
+
+@lru_cache(maxsize=16)
+def _lyapunov_P(model: ReferenceModel) -> np.ndarray:
     return solve_continuous_lyapunov(model.A.T, -np.eye(2))
 
 
 def axis_config(kx, model: ReferenceModel, gains: MracGains, h: float) -> np.ndarray:
     """The flat configuration array of one MRAC axis at sample time h."""
     ad, bd = model.discretize(h)
-    pb = lyapunov_P(model) @ np.array([0.0, 1.0])
+    pb = _lyapunov_P(model) @ np.array([0.0, 1.0])
     cfg = np.zeros(N_CFG)
     cfg[C_KX:C_KX + 2] = kx
     cfg[C_PB:C_PB + 2] = pb

@@ -8,6 +8,7 @@ reference model is the same whatever rate a controller runs at.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
@@ -34,6 +35,10 @@ class ReferenceModel:
         """(Ad, Bd) with x[k+1] = Ad x[k] + Bd r[k] exact for r held over [k h, (k+1) h)."""
         if not h > 0:
             raise ValueError(f"reference-model sample time must be > 0, got {h!r}")
+        ad, bd = _discretize(self, float(h))
+        return ad.copy(), bd.copy()
+
+    def _discretize_uncached(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         m = np.zeros((3, 3))
         m[:2, :2] = self.A
         m[:2, 2] = self.B
@@ -64,6 +69,11 @@ class ReferenceModel:
         t = np.linspace(0.0, 40.0 / (self.zeta * self.wn), 400001)
         outside = np.nonzero(np.abs(self.step_response(t) - 1.0) > band)[0]
         return float(t[outside[-1] + 1]) if outside.size else 0.0
+
+
+@lru_cache(maxsize=64)
+def _discretize(model: ReferenceModel, h: float):
+    return model._discretize_uncached(h)
 
 
 POSITION_MODEL = ReferenceModel(wn=2.0, zeta=0.69)  # eq. 38: 4 / (s^2 + 2.76 s + 4)

@@ -20,6 +20,7 @@ kick when q_d jumps at a position update).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -91,6 +92,22 @@ def _dummy_nets(lead=()) -> tuple:
     return one[4], one[5], one[6], one[7], one[0], one[1], one[2], one[3]
 
 
+@lru_cache(maxsize=64)
+def _configs(params: QuadrotorParams, pos_h: float, att_h: float):
+    """The laws' configuration arrays (LQR gains, Lyapunov P, discretised reference models):
+    the same for every flight with these parameters and rates, so computed once (a campaign
+    of 1000 vehicles otherwise spends most of its preparation in SciPy's Riccati solver)."""
+    kp = lqr.position_gain(params)
+    ka = lqr.attitude_gain(params)
+    pos_cfg = np.stack([mrac.axis_config(kp[i, 2 * i:2 * i + 2], POSITION_MODEL,
+                                         mrac.POSITION_GAINS, pos_h) for i in range(3)])
+    att_cfg = np.stack([mrac.axis_config(ka[i, 2 * i:2 * i + 2], ATTITUDE_MODEL,
+                                         mrac.ATTITUDE_GAINS, att_h) for i in range(3)])
+    pos_cfg.flags.writeable = False
+    att_cfg.flags.writeable = False
+    return pos_cfg, att_cfg
+
+
 def build(name: str, params: QuadrotorParams, pos_h: float, att_h: float,
           x0: np.ndarray, nets: dict | None = None) -> dict:
     """The arrays a stack's kernels read and update (configuration, initial state, networks).
@@ -98,12 +115,7 @@ def build(name: str, params: QuadrotorParams, pos_h: float, att_h: float,
     Network arrays are copies: the online rule changes them in place during a flight.
     """
     info = stack_info(name)
-    kp = lqr.position_gain(params)
-    ka = lqr.attitude_gain(params)
-    pos_cfg = np.stack([mrac.axis_config(kp[i, 2 * i:2 * i + 2], POSITION_MODEL,
-                                         mrac.POSITION_GAINS, pos_h) for i in range(3)])
-    att_cfg = np.stack([mrac.axis_config(ka[i, 2 * i:2 * i + 2], ATTITUDE_MODEL,
-                                         mrac.ATTITUDE_GAINS, att_h) for i in range(3)])
+    pos_cfg, att_cfg = (a.copy() for a in _configs(params, pos_h, att_h))
     q = x0[6:10] if x0[6] >= 0 else -x0[6:10]
     init = nnmrac.axis_initial_state if info.position_law == LAW_NN else mrac.axis_initial_state
     pos_st = np.stack([init((x0[i], 0.0)) for i in range(3)])
