@@ -263,7 +263,7 @@ class _Segment:
             self.dur = 2 * ramp + self.cruise
         self.t1 = t0 + self.dur
 
-    def eval(self, t_local: np.ndarray):
+    def evaluate(self, t_local: np.ndarray):
         if self.profile == "min_jerk":
             s, sd, sdd = _min_jerk(np.clip(t_local / self.dur, 0, 1), self.dist, self.dur)
         else:
@@ -341,7 +341,7 @@ class Survey(Trajectory):
         for k in np.unique(idx):
             m = idx == k
             seg = self.segments[k]
-            pos[m], vel[m], acc[m] = seg.eval(tc[m] - seg.t0)
+            pos[m], vel[m], acc[m] = seg.evaluate(tc[m] - seg.t0)
         out = (t < 0.0) | (t > self.duration)  # hold at rest outside the flight
         vel[out], acc[out] = 0.0, 0.0
         return TrajectorySample(pos, vel, acc, *_constant_yaw(n, self.yaw))
