@@ -91,7 +91,7 @@ def train(out, seed, no_figures) -> None:
 
 @cli.command()
 @click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
-@click.option("--quick", is_flag=True, help=f"Shortened flights (8 s each), a smoke check.")
+@click.option("--quick", is_flag=True, help="Shortened flights (8 s each), a smoke check.")
 @click.option("--jobs", type=int, default=None, help="Worker processes (default: all cores).")
 @click.option("--weights", type=click.Path(), default=None,
               help="Folder of trained networks (default: shipped).")

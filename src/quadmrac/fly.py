@@ -12,7 +12,7 @@ from pathlib import Path
 from .control.stack import stack_info
 from .flightlog import FlightLog, check_output_dir, new_output_dir, publish_output_dir
 from .metrics import flight_metrics, save_metrics
-from .scenario import Scenario, load_scenario
+from .scenario import load_scenario
 from .simulate import simulate
 
 

@@ -28,7 +28,7 @@ from .control import nnmrac
 from .control import stack as stacks
 from .control.conversion import convert
 from .flightlog import FlightLog
-from .params import N_PARAMS, QuadrotorParams
+from .params import QuadrotorParams
 from .plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
 from .plant import rotor_speeds_from_controls
 

@@ -18,7 +18,6 @@ weights.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -26,7 +25,7 @@ import numpy as np
 
 from . import __version__
 from .control import nnmrac
-from .neural import forward, save_ffnn, train_lm
+from .neural import save_ffnn, train_lm
 from .params import QuadrotorParams
 from .plant import hover_state
 from .scenario import Scenario
