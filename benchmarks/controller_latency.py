@@ -1,9 +1,8 @@
 """Controller update latency per stack: median and 99th percentile, in microseconds.
 
 One controller update is what the flight loop (``quadmrac.simulate._fly``) runs at a position
-tick: the position law (``stack.position_update``, which includes the conversion block, or
-``nnmrac.nn_position_update`` then ``conversion.convert``), the attitude law
-(``stack.attitude_update`` or ``stack.rnnstr_attitude_update``) and the allocation
+tick: the position law with the conversion block (``stack.position_tick``), the attitude law
+(``stack.attitude_tick``) and the allocation
 (``plant.rotor_speeds_from_controls``). A compiled (@njit) harness below calls exactly these
 compiled functions, in the loop's order, on realistic inputs: the states, desired positions,
 velocities and headings logged by a real flight of the ``main`` survey with the same stack
@@ -34,9 +33,7 @@ import numpy as np
 from numba import njit
 
 import _bench
-from quadmrac.control import nnmrac
 from quadmrac.control import stack as stacks
-from quadmrac.control.conversion import convert
 from quadmrac.plant import rotor_speeds_from_controls
 from quadmrac.scenario import load_scenario
 from quadmrac.simulate import _prepare, simulate
@@ -70,8 +67,8 @@ def _clock_pair_ns(n):
 
 
 # mode: 0 no clock (block timing from Python), 1 one clock pair around each kernel,
-#       2 one clock pair around the whole update. Columns of ``out``: position law,
-#       conversion (nn stacks; inside the position law for lqr/mrac), attitude law,
+#       2 one clock pair around the whole update. Columns of ``out``: position law with
+#       the conversion (stacks.position_tick), unused, attitude law,
 #       allocation, whole update (mode 2).
 @njit(cache=False)
 def _updates(mode, j0, count, pos_law, att_law, online, p_nom, pos_cfg, pos_st, att_cfg,
@@ -98,25 +95,14 @@ def _updates(mode, j0, count, pos_law, att_law, online, p_nom, pos_cfg, pos_st, 
             t0 = _now(ts)
         elif mode == 2:
             t0 = _now(ts)
-        if pos_law == stacks.LAW_NN:
-            nnmrac.nn_position_update(online, pos_cfg, pos_st, pW1, pb1, pW2, pb2, pxmin,
-                                      pxmax, pymin, pymax, lr, x, pd[j], vd[j], uv, xin, yout,
-                                      err)
-            if mode == 1:
-                t1 = _now(ts)
-            u[0] = convert(uv, yaw[j], x[2], p_nom, q_d)
-        else:
-            u[0] = stacks.position_update(pos_law, p_nom, pos_cfg, pos_st, x, pd[j], vd[j],
-                                          yaw[j], uv, q_d)
-            if mode == 1:
-                t1 = _now(ts)
+        u[0] = stacks.position_tick(pos_law, online, p_nom, pos_cfg, pos_st, pW1, pb1, pW2,
+                                    pb2, pxmin, pxmax, pymin, pymax, lr, x, pd[j], vd[j],
+                                    yaw[j], uv, q_d, xin, yout, err)
         if mode == 1:
-            t2 = _now(ts)
-        if att_law == stacks.LAW_RNNSTR:
-            stacks.rnnstr_attitude_update(p_nom, att_cfg, att_st, att_mem, aW1, ab1, aW2, ab2,
-                                          axmin, axmax, aymin, aymax, u_lim, x, q_d, v, u)
-        else:
-            stacks.attitude_update(att_law, p_nom, att_cfg, att_st, x, q_d, v, u)
+            t1 = _now(ts)
+            t2 = t1  # the conversion runs inside stacks.position_tick
+        stacks.attitude_tick(att_law, p_nom, att_cfg, att_st, att_mem, aW1, ab1, aW2, ab2,
+                             axmin, axmax, aymin, aymax, u_lim, x, q_d, v, u)
         if mode == 1:
             t3 = _now(ts)
         rotor_speeds_from_controls(u, p_nom, w)
@@ -172,10 +158,9 @@ def measure(name: str, weights, passes: int = 20) -> dict:
     # each kernel alone
     _updates(1, 0, total, *args, *flight, out)
     kernels = {}
-    nn = args[0] == stacks.LAW_NN
     for col, kname in enumerate(("position", "conversion", "attitude", "allocation")):
-        if kname == "conversion" and not nn:
-            kernels[kname] = None  # inside stack.position_update for lqr / mrac
+        if kname == "conversion":
+            kernels[kname] = None  # inside stacks.position_tick, timed with the position law
             continue
         d = np.maximum(out[:, col] - overhead, 0) / 1e3
         kernels[kname] = {"median": float(np.median(d)), "p99": _pct(d, 99)}

@@ -24,9 +24,7 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from .control import nnmrac
 from .control import stack as stacks
-from .control.conversion import convert
 from .flightlog import FlightLog
 from .params import QuadrotorParams
 from .plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
@@ -75,21 +73,13 @@ def _fly(pos_law, att_law, online, p_nom, pos_cfg, pos_st, att_cfg, att_st,
                 qm_now[a] = att_st[a, 0]
         if k % pos_every == 0:
             j = k // pos_every
-            if pos_law == stacks.LAW_NN:
-                nnmrac.nn_position_update(online, pos_cfg, pos_st, pW1, pb1, pW2, pb2, pxmin,
-                                          pxmax, pymin, pymax, lr, x, ref_pd[j], ref_vd[j], uv,
-                                          xin, yout, err)
-                u[0] = convert(uv, ref_yaw[j], x[2], p_nom, q_d)
-            else:
-                u[0] = stacks.position_update(pos_law, p_nom, pos_cfg, pos_st, x, ref_pd[j],
-                                              ref_vd[j], ref_yaw[j], uv, q_d)
+            u[0] = stacks.position_tick(pos_law, online, p_nom, pos_cfg, pos_st, pW1, pb1, pW2,
+                                        pb2, pxmin, pxmax, pymin, pymax, lr, x, ref_pd[j],
+                                        ref_vd[j], ref_yaw[j], uv, q_d, xin, yout, err)
             due = True
         if k % att_every == 0:
-            if att_law == stacks.LAW_RNNSTR:
-                stacks.rnnstr_attitude_update(p_nom, att_cfg, att_st, att_mem, aW1, ab1, aW2, ab2,
-                                              axmin, axmax, aymin, aymax, u_lim, x, q_d, v, u)
-            else:
-                stacks.attitude_update(att_law, p_nom, att_cfg, att_st, x, q_d, v, u)
+            stacks.attitude_tick(att_law, p_nom, att_cfg, att_st, att_mem, aW1, ab1, aW2, ab2,
+                                 axmin, axmax, aymin, aymax, u_lim, x, q_d, v, u)
             due = True
         p = p_sched[min(k, n_sched - 1)]
         if due:

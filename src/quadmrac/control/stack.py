@@ -202,3 +202,26 @@ def rnnstr_attitude_update(p_nom, cfg, st, mem, W1, b1, W2, b2, x_min, x_max, y_
         mem[i, 1] = v[i]
         mrac.ref_model_step(cfg[i], st[i, mrac.S_XM:mrac.S_XM + 2], r)
     _apply_moments(q, v, p_nom, u_out)
+
+
+@njit(cache=True)
+def position_tick(law, online, p_nom, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_max,
+                  lr, x, pd, vd, yaw_d, uv, q_d, xin, yout, err):
+    """The position law of any stack at one tick, then the conversion block: returns U1 and
+    writes ``q_d``. The network arrays and work vectors are only read by the LAW_NN law."""
+    if law == LAW_NN:
+        nnmrac.nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_max,
+                                  lr, x, pd, vd, uv, xin, yout, err)
+        return convert(uv, yaw_d, x[2], p_nom, q_d)
+    return position_update(law, p_nom, cfg, st, x, pd, vd, yaw_d, uv, q_d)
+
+
+@njit(cache=True)
+def attitude_tick(law, p_nom, cfg, st, mem, W1, b1, W2, b2, x_min, x_max, y_min, y_max, u_lim,
+                  x, q_d, v, u_out):
+    """The attitude law of any stack at one tick: writes [U2, U3, U4] into u_out[1:4]."""
+    if law == LAW_RNNSTR:
+        rnnstr_attitude_update(p_nom, cfg, st, mem, W1, b1, W2, b2, x_min, x_max, y_min, y_max,
+                               u_lim, x, q_d, v, u_out)
+    else:
+        attitude_update(law, p_nom, cfg, st, x, q_d, v, u_out)
