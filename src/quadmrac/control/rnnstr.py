@@ -281,6 +281,18 @@ def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev
 
 
 @njit(cache=True)
+def _model_next(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, y, y_prev, u, u_prev, xp,
+                out):
+    """y(k+1) predicted by the plant-model network from [y(k), y(k-1), u(k), u(k-1)]."""
+    xp[0] = y
+    xp[1] = y_prev
+    xp[2] = u
+    xp[3] = u_prev
+    ffnn_forward_one(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, xp, out)
+    return out[0]
+
+
+@njit(cache=True)
 def _model_loop(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
                 cW1, cb1, cW2, cb2, cx_min, cx_max, cy_min, cy_max, r, u_lim, y, u):
     """Controller closed around the plant-model network (fed back on itself)."""
@@ -296,12 +308,8 @@ def _model_loop(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
                               r[k], y[k], y_prev, u_prev, u_lim, xc, out)
         u[k] = uk
         if k + 1 < n:
-            xp[0] = y[k]
-            xp[1] = y_prev
-            xp[2] = uk
-            xp[3] = u_prev
-            ffnn_forward_one(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, xp, out)
-            y[k + 1] = out[0]
+            y[k + 1] = _model_next(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
+                                   y[k], y_prev, uk, u_prev, xp, out)
         y_prev = y[k]
         u_prev = uk
 
@@ -423,12 +431,8 @@ def _linear_model_loop(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, c, r,
             uk = -u_lim
         u_applied[k] = uk
         if k + 1 < n:
-            xp[0] = y[k]
-            xp[1] = y_prev
-            xp[2] = uk
-            xp[3] = u_prev
-            ffnn_forward_one(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, xp, out)
-            y[k + 1] = out[0]
+            y[k + 1] = _model_next(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
+                                   y[k], y_prev, uk, u_prev, xp, out)
         y_prev = y[k]
         u_prev = uk
 
