@@ -94,7 +94,7 @@ def timed(fn, runs: int, warmup: int = 1) -> list[float]:
 def load_weights_or_none(folder=None):
     """The weights the neural stacks fly with, or None (with a note) when they are missing."""
     try:
-        from quadmrac.weights import load_weights
+        from quadmrac.learning.loader import load_weights
 
         return load_weights(folder)
     except Exception as e:  # noqa: BLE001 - a missing or half-written folder: say so, go on
@@ -104,7 +104,7 @@ def load_weights_or_none(folder=None):
 
 
 def stacks_for(weights, wanted=None) -> list[str]:
-    from quadmrac.control.stack import STACKS
+    from quadmrac.control.stacks import STACKS
 
     names = list(wanted or STACKS)
     if weights is None:

@@ -33,9 +33,9 @@ import time
 import numpy as np
 
 import _bench
-from quadmrac.disturbances import AXES, Disturbance, Sine
-from quadmrac.scenario import load_scenario
-from quadmrac.simulate import NA, simulate_batch
+from quadmrac.world.disturbances import AXES, Disturbance, Sine
+from quadmrac.world.scenario import load_scenario
+from quadmrac.sim.simulate import NA, simulate_batch
 
 TARGET = 2_000_000
 TARGET_SIZE = 1000

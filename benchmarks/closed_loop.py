@@ -11,9 +11,9 @@ import argparse
 import statistics
 import time
 
-from quadmrac.control.stack import STACKS
-from quadmrac.scenario import load_scenario
-from quadmrac.simulate import simulate
+from quadmrac.control.stacks import STACKS
+from quadmrac.world.scenario import load_scenario
+from quadmrac.sim.simulate import simulate
 
 
 def main() -> None:

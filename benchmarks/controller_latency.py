@@ -1,6 +1,6 @@
 """Controller update latency per stack: median and 99th percentile, in microseconds.
 
-One controller update is what the flight loop (``quadmrac.simulate._fly``) runs at a position
+One controller update is what the flight loop (``quadmrac.sim.simulate._fly``) runs at a position
 tick: the position law with the conversion block (``stack.position_tick``), the attitude law
 (``stack.attitude_tick``) and the allocation
 (``plant.rotor_speeds_from_controls``). A compiled (@njit) harness below calls exactly these
@@ -33,10 +33,10 @@ import numpy as np
 from numba import njit
 
 import _bench
-from quadmrac.control import stack as stacks
-from quadmrac.plant import rotor_speeds_from_controls
-from quadmrac.scenario import load_scenario
-from quadmrac.simulate import _prepare, simulate
+from quadmrac.control import stacks
+from quadmrac.model.plant import rotor_speeds_from_controls
+from quadmrac.world.scenario import load_scenario
+from quadmrac.sim.simulate import _prepare, simulate
 
 TARGET_US = 5.0
 BLOCK = 1000

@@ -1,7 +1,7 @@
 """Closed-loop steps per second of one flight, per controller stack (issue 6, item 1).
 
 The ``main`` survey scenario (123.8 s at dt = 1 ms: 123,828 plant steps) is flown with each
-stack through the public ``quadmrac.simulate.simulate``; after one uncounted warm-up flight
+stack through the public ``quadmrac.sim.simulate.simulate``; after one uncounted warm-up flight
 per stack (compilation or Numba cache load, weights loading) ``--runs`` rounds are timed,
 each flying every stack once (round robin, so that a burst of load on the shared machine
 hits all stacks alike). Two figures per stack, each the median over the rounds:
@@ -33,9 +33,9 @@ import numpy as np
 from numba import njit
 
 import _bench
-from quadmrac.plant import _rk4_step_work, hover_state
-from quadmrac.scenario import load_scenario
-from quadmrac.simulate import _prepare, simulate
+from quadmrac.model.plant import _rk4_step_work, hover_state
+from quadmrac.world.scenario import load_scenario
+from quadmrac.sim.simulate import _prepare, simulate
 
 TARGET = {"nnmrac-online": 200_000}
 

@@ -47,8 +47,8 @@ def child(stack: str, log_rate: float, weights) -> dict:
 
     import numpy as np
 
-    from quadmrac.scenario import load_scenario
-    from quadmrac.simulate import simulate
+    from quadmrac.world.scenario import load_scenario
+    from quadmrac.sim.simulate import simulate
 
     rss_import = _rss_mb()
     sc = load_scenario("main").with_(log_rate_hz=log_rate)

@@ -22,8 +22,8 @@ import time
 import numpy as np
 from numba import njit
 
-from quadmrac import plant as plant_mod
-from quadmrac.plant import Quadrotor, hover_state
+from quadmrac.model import plant as plant_mod
+from quadmrac.model.plant import Quadrotor, hover_state
 
 DT = 1e-3
 

@@ -3,7 +3,7 @@
 Runs ``/usr/bin/time -v quadmrac reproduce --out OUT`` ``--runs`` times (a fresh process each,
 Numba's cache warm after the first) and reports the median elapsed time, CPU share and
 maximum RSS that GNU time prints. ``--phases`` adds one in-process run with timers wrapped
-around the phases of ``quadmrac.experiments.reproduce`` (the flights ``run_matrix``, the
+around the phases of ``quadmrac.analysis.experiments.reproduce`` (the flights ``run_matrix``, the
 figures ``make_figures``, the claims and the HTML report), to show what dominates.
 
 When the shipped weights are missing or unreadable (they may be being retrained), reproduce
@@ -64,7 +64,7 @@ def timed_run(out: str, extra: list[str]) -> dict:
 
 def phases(out: str) -> dict:
     """One in-process reproduce with timers around its phases."""
-    from quadmrac import claims, experiments, report
+    from quadmrac.analysis import claims, experiments, report
 
     spent: dict[str, float] = {}
 

@@ -34,9 +34,9 @@ import time
 import numpy as np
 
 import _bench
-from quadmrac.scenario import Scenario
-from quadmrac.simulate import simulate
-from quadmrac.trajectories import Trajectory, TrajectorySample
+from quadmrac.world.scenario import Scenario
+from quadmrac.sim.simulate import simulate
+from quadmrac.world.trajectories import Trajectory, TrajectorySample
 
 RADIUS, FREQ_HZ, CENTER, DURATION = 1.0, 0.2, (0.0, 0.0, 1.0), 10.0
 STACKS = ("lqr", "nnmrac-online")

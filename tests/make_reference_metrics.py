@@ -6,10 +6,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from quadmrac.experiments import CONTROLLERS, SCENARIOS
-from quadmrac.metrics import flight_metrics
-from quadmrac.scenario import load_scenario
-from quadmrac.simulate import simulate
+from quadmrac.analysis.experiments import CONTROLLERS, SCENARIOS
+from quadmrac.analysis.metrics import flight_metrics
+from quadmrac.world.scenario import load_scenario
+from quadmrac.sim.simulate import simulate
 
 DURATION = 10.0
 

@@ -7,12 +7,12 @@ import re
 
 import pytest
 
-from quadmrac import claims as cl
-from quadmrac.claims import (
+from quadmrac.analysis import claims as cl
+from quadmrac.analysis.claims import (
     CLAIMS, CONTROLLERS, DOES_NOT_HOLD, HOLDS, NOT_EVALUATED, PARTLY, SCENARIOS, VERDICTS,
     claims_markdown, evaluate_claims, save_claims,
 )
-from quadmrac.metrics import metrics_to_json
+from quadmrac.analysis.metrics import metrics_to_json
 
 # Every claim holds with these: the NN stacks track better than the baselines everywhere,
 # online best of all; small, smooth control; 40 x real time.

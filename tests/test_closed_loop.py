@@ -5,17 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadmrac import quaternion as Q
+from quadmrac.model import quaternion as Q
 from quadmrac.control import mrac
 from quadmrac.control.conversion import MAX_TILT_RAD, body_moments, conversion
 from quadmrac.control.reference import POSITION_MODEL
-from quadmrac.control.stack import STACKS
-from quadmrac.disturbances import Bias, Disturbance
-from quadmrac.params import QuadrotorParams
-from quadmrac.plant import Quadrotor, hover_state
-from quadmrac.scenario import Scenario, load_scenario, scenario_names
-from quadmrac.simulate import simulate
-from quadmrac.trajectories import hover, step
+from quadmrac.control.stacks import STACKS
+from quadmrac.world.disturbances import Bias, Disturbance
+from quadmrac.model.params import QuadrotorParams
+from quadmrac.model.plant import Quadrotor, hover_state
+from quadmrac.world.scenario import Scenario, load_scenario, scenario_names
+from quadmrac.sim.simulate import simulate
+from quadmrac.world.trajectories import hover, step
 
 P = QuadrotorParams()
 
@@ -141,7 +141,7 @@ def test_stacks_listed():
 
 @pytest.mark.parametrize("controller", ["lqr", "mrac"])
 def test_batch_gives_the_single_flight_results(controller):
-    from quadmrac.simulate import simulate_batch
+    from quadmrac.sim.simulate import simulate_batch
 
     base = load_scenario("main-unmatched-fast").with_(duration=6.0)
     heavy = base.with_(params=base.params.with_(m=0.55))
@@ -159,7 +159,7 @@ def test_batch_gives_the_single_flight_results(controller):
 
 
 def test_batch_rejects_mixed_settings():
-    from quadmrac.simulate import simulate_batch
+    from quadmrac.sim.simulate import simulate_batch
 
     a = load_scenario("helical").with_(duration=2.0)
     b = a.with_(duration=3.0)

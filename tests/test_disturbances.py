@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from quadmrac.disturbances import (
+from quadmrac.world.disturbances import (
     Bias, Disturbance, DisturbanceError, ParameterSchedule, Sine, Step, paper_unmatched,
 )
-from quadmrac.params import (
+from quadmrac.model.params import (
     N_PARAMS, P_CAP, P_CAQ, P_CAR, P_CDX, P_CDY, P_CDZ, P_JXX, P_JYY, P_JZZ, P_M,
     QuadrotorParams,
 )

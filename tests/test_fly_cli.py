@@ -9,7 +9,7 @@ import sys
 import pandas as pd
 import pytest
 
-from quadmrac.flightlog import ARRAY_COLUMNS
+from quadmrac.sim.flightlog import ARRAY_COLUMNS
 
 METRIC_KEYS = {"scenario", "controller", "diverged", "diverged_reason", "duration_s", "wall_s",
                "rmse_position_m", "rmse_xyz_m", "max_position_error_m", "rmse_model_following_m",

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from quadmrac import quaternion
-from quadmrac.flightlog import FlightLog
-from quadmrac.metrics import METRIC_KEYS, flight_metrics, load_metrics, save_metrics
-from quadmrac.params import QuadrotorParams
+from quadmrac.model import quaternion
+from quadmrac.sim.flightlog import FlightLog
+from quadmrac.analysis.metrics import METRIC_KEYS, flight_metrics, load_metrics, save_metrics
+from quadmrac.model.params import QuadrotorParams
 
 W_MAX = QuadrotorParams().w_max
 MAX_CONTROL = QuadrotorParams().max_control

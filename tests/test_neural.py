@@ -1,4 +1,4 @@
-"""Tests of quadmrac.neural: feed-forward net, LM training, NARX, online backprop, files."""
+"""Tests of quadmrac.learning.networks: feed-forward net, LM training, NARX, online backprop, files."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from quadmrac.neural import (
+from quadmrac.learning.networks import (
     ARRAY_NAMES, FFNN, WeightsError, data_range, divide_rand, ffnn_forward_one,
     ffnn_online_update_one, forward, init_ffnn, jacobian, load_ffnn, mapminmax_apply,
     mapminmax_reverse, narx_regressors, narx_simulate, online_update, pack_params,

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadmrac.disturbances import ParameterSchedule
-from quadmrac.metrics import flight_metrics
-from quadmrac.plant import hover_state
-from quadmrac.scenario import Scenario, load_scenario, scenario_names
-from quadmrac.simulate import simulate
-from quadmrac.training import Excitation
-from quadmrac.weights import load_weights
+from quadmrac.world.disturbances import ParameterSchedule
+from quadmrac.analysis.metrics import flight_metrics
+from quadmrac.model.plant import hover_state
+from quadmrac.world.scenario import Scenario, load_scenario, scenario_names
+from quadmrac.sim.simulate import simulate
+from quadmrac.learning.training import Excitation
+from quadmrac.learning.loader import load_weights
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import pytest
 
 from quadmrac.control import mrac, nnmrac
 from quadmrac.control.reference import POSITION_MODEL
-from quadmrac.neural import forward, init_ffnn
-from quadmrac.params import QuadrotorParams
+from quadmrac.learning.networks import forward, init_ffnn
+from quadmrac.model.params import QuadrotorParams
 from quadmrac.control import lqr
 
 P = QuadrotorParams()

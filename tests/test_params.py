@@ -13,7 +13,7 @@ from scipy import signal
 
 from quadmrac.control import lqr
 from quadmrac.control.reference import ATTITUDE_MODEL, POSITION_MODEL, ReferenceModel
-from quadmrac.params import (
+from quadmrac.model.params import (
     MODELS, N_PARAMS, P_B, P_D, P_DRAG, P_G, P_GROUND_EFFECT, P_JXX, P_JZZ, P_L, P_M, P_MODEL,
     P_WMAX, ParameterError, QuadrotorParams,
 )

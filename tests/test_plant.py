@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.integrate import solve_ivp
 
-from quadmrac import quaternion as Q
-from quadmrac.params import P_M, QuadrotorParams
-from quadmrac.plant import N_STATE, Quadrotor, hover_state
+from quadmrac.model import quaternion as Q
+from quadmrac.model.params import P_M, QuadrotorParams
+from quadmrac.model.plant import N_STATE, Quadrotor, hover_state
 
 P = QuadrotorParams()
 MG = P.m * P.g

@@ -7,9 +7,9 @@ import pytest
 from matplotlib.figure import Figure
 from matplotlib.image import imread
 
-from quadmrac import plots
-from quadmrac.flightlog import FlightLog
-from quadmrac.params import QuadrotorParams
+from quadmrac.analysis import plots
+from quadmrac.sim.flightlog import FlightLog
+from quadmrac.model.params import QuadrotorParams
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

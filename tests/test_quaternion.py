@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from quadmrac import quaternion as Q
+from quadmrac.model import quaternion as Q
 
 RNG = np.random.default_rng(20240601)
 finite = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)

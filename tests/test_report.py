@@ -22,8 +22,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from quadmrac.claims import CONTROLLERS, evaluate_claims  # noqa: E402
-from quadmrac.report import CSP, build_report, render_report  # noqa: E402
+from quadmrac.analysis.claims import CONTROLLERS, evaluate_claims  # noqa: E402
+from quadmrac.analysis.report import CSP, build_report, render_report  # noqa: E402
 
 SCENARIOS = ("helical", "main-unmatched-fast")
 CAPTIONS = ("3D helical trajectory tracking, all controllers (paper fig. 13)",
@@ -237,7 +237,7 @@ def test_chromium_checks_catch_a_leaky_page(tmp_path):
 
 
 def test_shipped_scenarios_render():
-    from quadmrac.scenario import load_scenario, scenario_names
+    from quadmrac.world.scenario import load_scenario, scenario_names
 
     defs = [load_scenario(n).describe() for n in scenario_names()]
     text = render_report([], [], [], defs, {})

@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from quadmrac import weights as W
-from quadmrac.experiments import CONTROLLERS, PAPER_FIGURES, SCENARIOS
+from quadmrac.learning import loader as W
+from quadmrac.analysis.experiments import CONTROLLERS, PAPER_FIGURES, SCENARIOS
 
 
 def run(*args, timeout=600):

@@ -22,8 +22,8 @@ from scipy.signal import cont2discrete
 
 from quadmrac.control import rnnstr as R
 from quadmrac.control.reference import ATTITUDE_MODEL
-from quadmrac.neural import forward, init_ffnn, narx_regressors, pack_params
-from quadmrac.params import QuadrotorParams
+from quadmrac.learning.networks import forward, init_ffnn, narx_regressors, pack_params
+from quadmrac.model.params import QuadrotorParams
 
 PARAMS = QuadrotorParams()
 PLANT_TEST_MSE_BOUND = 1e-9  # measured <= 1.0e-11

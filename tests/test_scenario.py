@@ -4,16 +4,16 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from quadmrac.disturbances import Disturbance, ParameterSchedule
-from quadmrac.scenario import Scenario, ScenarioError, load_scenario, scenario_names
-from quadmrac.trajectories import helical, hover
+from quadmrac.world.disturbances import Disturbance, ParameterSchedule
+from quadmrac.world.scenario import Scenario, ScenarioError, load_scenario, scenario_names
+from quadmrac.world.trajectories import helical, hover
 
 SHIPPED = ["helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow"]
 
 
 def test_shipped_names_are_package_data():
     assert scenario_names() == sorted(SHIPPED)
-    folder = resources.files("quadmrac") / "scenarios"
+    folder = resources.files("quadmrac.world") / "scenarios"
     for name in SHIPPED:
         assert (folder / f"{name}.toml").is_file()
 

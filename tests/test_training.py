@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from quadmrac import weights as W
+from quadmrac.learning import loader as W
 from quadmrac.control import rnnstr
-from quadmrac.neural import WeightsError, forward, load_ffnn
-from quadmrac.params import QuadrotorParams
-from quadmrac.training import DEFAULT_SEED, generate_position_data, train_position
+from quadmrac.learning.networks import WeightsError, forward, load_ffnn
+from quadmrac.model.params import QuadrotorParams
+from quadmrac.learning.training import DEFAULT_SEED, generate_position_data, train_position
 
 P = QuadrotorParams()
 

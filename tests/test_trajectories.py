@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from quadmrac.trajectories import (
+from quadmrac.world.trajectories import (
     TRAJECTORY_NAMES, TrajectoryError, TrajectorySample, helical, hover, make_trajectory, step,
     survey,
 )

@@ -31,7 +31,7 @@ def cli() -> None:
 def info(as_json: bool, model: str) -> None:
     """Parameters, actuator limits, LQR gains and reference models."""
     from .info import info_dict, info_text
-    from .params import QuadrotorParams
+    from .model.params import QuadrotorParams
 
     d = info_dict(QuadrotorParams(model=model))
     click.echo(json.dumps(d, indent=2) if as_json else info_text(d))
@@ -65,11 +65,11 @@ def train(out, seed, no_figures) -> None:
     """Regenerate every network: FFNN-MRAC position and the RNN-STR attitude networks."""
     from tqdm import tqdm
 
-    from .training import N_EXCITATION_FLIGHTS, train_all
+    from .learning.training import N_EXCITATION_FLIGHTS, train_all
 
     if seed < 0:
         raise UsageError(f"--seed must be an integer >= 0, got {seed}")
-    from .flightlog import check_output_dir
+    from .sim.flightlog import check_output_dir
 
     check_output_dir(out, "position_ffnn.json")
     with tqdm(total=N_EXCITATION_FLIGHTS + 3, desc="training", unit="step") as bar:
@@ -99,7 +99,7 @@ def reproduce(out, quick, jobs, weights) -> None:
     """The paper's experiments: 5 scenarios x 4 controllers -> metrics, figures, claims, report."""
     from tqdm import tqdm
 
-    from .experiments import CONTROLLERS, SCENARIOS, check_inputs, reproduce as run
+    from .analysis.experiments import CONTROLLERS, SCENARIOS, check_inputs, reproduce as run
 
     if jobs is not None and jobs < 1:
         raise UsageError(f"--jobs must be an integer >= 1, got {jobs}")
@@ -125,7 +125,7 @@ def reproduce(out, quick, jobs, weights) -> None:
 @cli.command()
 def scenarios() -> None:
     """List the shipped scenarios."""
-    from .scenario import load_scenario, scenario_names
+    from .world.scenario import load_scenario, scenario_names
 
     for name in scenario_names():
         sc = load_scenario(name)
@@ -135,7 +135,7 @@ def scenarios() -> None:
 @cli.command()
 def controllers() -> None:
     """List the controller stacks."""
-    from .control.stack import STACKS
+    from .control.stacks import STACKS
 
     for name, info in STACKS.items():
         click.echo(f"{name:<16} {info.description}")

@@ -9,11 +9,11 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from .control.stack import stack_info
-from .flightlog import FlightLog, check_output_dir, new_output_dir, publish_output_dir
-from .metrics import flight_metrics, save_metrics
-from .scenario import load_scenario
-from .simulate import simulate
+from .control.stacks import stack_info
+from .sim.flightlog import FlightLog, check_output_dir, new_output_dir, publish_output_dir
+from .analysis.metrics import flight_metrics, save_metrics
+from .world.scenario import load_scenario
+from .sim.simulate import simulate
 
 
 def prepare(scenario: str, controller: str, duration: float | None = None,
@@ -22,7 +22,7 @@ def prepare(scenario: str, controller: str, duration: float | None = None,
     info = stack_info(controller)
     nets = None
     if info.neural:
-        from .weights import load_weights
+        from .learning.loader import load_weights
 
         nets = load_weights(weights)
     sc = load_scenario(scenario)
@@ -42,7 +42,7 @@ def write_outputs(log: FlightLog, metrics: dict, out: Path, figures: bool = True
     save_metrics(out / "metrics.json", metrics)
     log.to_csv(out / "flight.csv")
     if figures:
-        from .plots import save_flight_figures
+        from .analysis.plots import save_flight_figures
 
         save_flight_figures(log, out / "figures")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .control import lqr
 from .control.reference import ATTITUDE_MODEL, POSITION_MODEL, ReferenceModel
-from .params import QuadrotorParams
+from .model.params import QuadrotorParams
 
 
 def _model(m: ReferenceModel, equation: str) -> dict:

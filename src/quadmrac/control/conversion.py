@@ -32,8 +32,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..params import P_G, P_JXX, P_JYY, P_JZZ, P_M, QuadrotorParams
-from ..plant import ground_effect_factor
+from ..model.params import P_G, P_JXX, P_JYY, P_JZZ, P_M, QuadrotorParams
+from ..model.plant import ground_effect_factor
 
 MIN_THRUST_FRACTION = 0.1
 MAX_TILT_RAD = np.deg2rad(35.0)

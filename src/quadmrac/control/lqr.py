@@ -16,7 +16,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from ..params import QuadrotorParams
+from ..model.params import QuadrotorParams
 
 
 def axis_gain(b: float, q: float = 1.0, r: float = 1.0) -> np.ndarray:

@@ -13,7 +13,7 @@ U_adaptive, clipped to the same projection box as the conventional MRAC.
 
 Offline (``nnmrac-offline``): the network is trained on 5000 samples of these inputs and the
 parameters the conventional MRAC's laws produced, logged while MRAC flew excitation paths
-(:mod:`quadmrac.training`), then frozen.
+(:mod:`quadmrac.learning.training`), then frozen.
 
 Online (``nnmrac-online``): the conventional adaptation laws (eq. 37) keep running in flight as
 the teacher. Their parameters theta_T start at the network's first output and are integrated
@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..neural import ffnn_forward_one, ffnn_online_update_one
+from ..learning.networks import ffnn_forward_one, ffnn_online_update_one
 from . import mrac
 
 N_IN, N_OUT, N_HIDDEN = 12, 9, 10

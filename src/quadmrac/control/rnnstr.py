@@ -13,8 +13,8 @@ Plant-model network (NARX, series-parallel training, layout fixed: the flight co
 
     [y(k), y(k-1), u(k), u(k-1)]  ->  y(k+1)          y = q_i, u = V [N m]
 
-(the layout of :func:`quadmrac.neural.narx_regressors` with ny = nu = 2), 10 tanh neurons,
-trained by :func:`quadmrac.neural.train_lm` (70/15/15 random split, early stopping) on
+(the layout of :func:`quadmrac.learning.networks.narx_regressors` with ny = nu = 2), 10 tanh neurons,
+trained by :func:`quadmrac.learning.networks.train_lm` (70/15/15 random split, early stopping) on
 ``N_PLANT`` = 5000 samples with |u| <= 1.1 N m and |y| <= 1 (:func:`plant_data`).
 
 Controller network (layout fixed)::
@@ -53,10 +53,10 @@ from numba import njit
 from scipy.linalg import expm
 from scipy.optimize import least_squares
 
-from ..neural import (
+from ..learning.networks import (
     FFNN, ffnn_forward_one, forward, narx_regressors, pack_params, train_lm, unpack_params,
 )
-from ..params import QuadrotorParams
+from ..model.params import QuadrotorParams
 from .reference import ATTITUDE_MODEL
 
 H = 0.05  # sample time [s] (section III-D)

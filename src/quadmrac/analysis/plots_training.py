@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .neural import forward
+from ..learning.networks import forward
 from .plots import save_figure
 
 

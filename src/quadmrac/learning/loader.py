@@ -6,9 +6,9 @@ A weights folder holds, each as ``NAME.npz`` (arrays only) + ``NAME.json`` (meta
     attitude_q{1,2,3}_plant  NARX plant models of eq. 27 per axis (4 -> 10 -> 1)
     attitude_q{1,2,3}_ctrl   RNN-STR controller networks per axis (4 -> 10 -> 1)
 
-The package ships one such folder (``quadmrac/weights``), made by ``quadmrac train`` with the
+The package ships one such folder (``quadmrac/learning/weights``), made by ``quadmrac train`` with the
 default seed. Loading never unpickles (``numpy.load(allow_pickle=False)``) and checks names,
-shapes, finiteness and metadata; any problem is a one-line :class:`~quadmrac.neural.WeightsError`.
+shapes, finiteness and metadata; any problem is a one-line :class:`~quadmrac.learning.networks.WeightsError`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from .control import nnmrac
-from .neural import WeightsError, load_ffnn
+from ..control import nnmrac
+from .networks import WeightsError, load_ffnn
 
 POSITION = "position_ffnn"
 AXES = ("q1", "q2", "q3")
@@ -33,7 +33,7 @@ def ctrl_name(axis: str) -> str:
 
 
 def shipped_dir() -> Path:
-    return Path(str(resources.files("quadmrac") / "weights"))
+    return Path(str(resources.files("quadmrac.learning") / "weights"))
 
 
 def _number(meta: dict, key: str, path: Path) -> float:

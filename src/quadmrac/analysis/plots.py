@@ -1,6 +1,6 @@
 """Figures of one flight, or of several flights compared (one line per controller).
 
-Every ``plot_*`` function takes one :class:`~quadmrac.flightlog.FlightLog` or a list of them and
+Every ``plot_*`` function takes one :class:`~quadmrac.sim.flightlog.FlightLog` or a list of them and
 returns a :class:`matplotlib.figure.Figure`. Figures are built with the object-oriented API on
 the Agg canvas: nothing touches pyplot's global state or the user's backend, nothing is shown,
 and a figure is freed as soon as it is no longer referenced.
@@ -24,7 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .flightlog import FlightLog
+from ..sim.flightlog import FlightLog
 
 DPI = 110
 DESIRED_STYLE = dict(color="k", linestyle="--", linewidth=1.2)

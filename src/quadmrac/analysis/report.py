@@ -8,7 +8,7 @@ refuse any request the page might still try. Every piece of text is HTML-escaped
 
 Sections: summary (what was run and the headline table of rmse_position_m /
 rmse_model_following_m per scenario x controller), claims (verdicts of
-:func:`quadmrac.claims.evaluate_claims`, coloured), full metrics tables (one row per flight),
+:func:`quadmrac.analysis.claims.evaluate_claims`, coloured), full metrics tables (one row per flight),
 figures with captions, scenario definitions (each ``Scenario.describe()`` dict) and
 provenance (software version, seed, command, date, machine, wall time).
 """
@@ -24,9 +24,9 @@ import platform
 import shlex
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 from .claims import CONTROLLERS, SCENARIOS, VERDICTS
-from .flightlog import atomic_write_text
+from ..sim.flightlog import atomic_write_text
 from .metrics import METRIC_KEYS
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -196,7 +196,7 @@ def _headline(rows, scenarios, controllers) -> str:
 def _claims_section(claims) -> str:
     out = ['<section id="claims"><h2>Claims</h2>',
            "<p>Each claim of the paper, restated; its verdict is computed from the metrics by "
-           "the rule in the last column (<code>quadmrac.claims</code>). Legend: "
+           "the rule in the last column (<code>quadmrac.analysis.claims</code>). Legend: "
            + " ".join(f'<span class="verdict {_VERDICT_CLASS[v]}">{_e(v)}</span>'
                       for v in VERDICTS) + ".</p>"]
     if not claims:
@@ -229,7 +229,7 @@ def _metrics_section(rows) -> str:
     if other:
         groups.append(("Other", other))
     out = ['<section id="metrics"><h2>Metrics of every flight</h2>',
-           '<p class="small">Definitions: <code>quadmrac.metrics</code> (lists: one value per '
+           '<p class="small">Definitions: <code>quadmrac.analysis.metrics</code> (lists: one value per '
            "axis, x, y, z or U1..U4). A diverged flight's metrics cover only the time it "
            "flew.</p>"]
     for title, keys in groups:
@@ -401,7 +401,7 @@ def build_report(out_dir, rows: list[dict], claims: list[dict],
                  figures: list[tuple[str, str]], scenarios: list[dict], meta: dict) -> Path:
     """Write ``out_dir/report.html``, one self-contained page, atomically; return its path.
 
-    ``rows``: the flights' metrics dicts; ``claims``: :func:`quadmrac.claims.evaluate_claims`
+    ``rows``: the flights' metrics dicts; ``claims``: :func:`quadmrac.analysis.claims.evaluate_claims`
     results; ``figures``: (PNG path, caption) pairs, the caption naming the paper's figure
     number; ``scenarios``: ``Scenario.describe()`` dicts; ``meta``: provenance, with the keys
     ``version`` (default: this package's), ``seed``, ``command`` (str or argv list), ``date``

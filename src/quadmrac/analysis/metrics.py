@@ -1,4 +1,4 @@
-"""Scalar figures of merit of one flight, computed from its :class:`~quadmrac.flightlog.FlightLog`.
+"""Scalar figures of merit of one flight, computed from its :class:`~quadmrac.sim.flightlog.FlightLog`.
 
 :func:`flight_metrics` returns a plain dict (floats, lists of floats, str, bool, None) with the
 keys below; :func:`save_metrics` writes it as JSON. Window: every metric covers the whole flown
@@ -58,8 +58,8 @@ import math
 import numpy as np
 from scipy.integrate import trapezoid
 
-from . import quaternion
-from .flightlog import FlightLog, atomic_write_text
+from ..model import quaternion
+from ..sim.flightlog import FlightLog, atomic_write_text
 
 METRIC_KEYS = (
     "scenario",

@@ -25,7 +25,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from ..params import QuadrotorParams
+from ..model.params import QuadrotorParams
 from . import lqr, mrac, nnmrac
 from .conversion import body_moments, convert
 from .reference import ATTITUDE_MODEL, POSITION_MODEL

@@ -22,7 +22,7 @@ the conversion block divides U1 by f_GE (eq. 44), so eq. 18's extra 1/f_GE is no
 (see docs/paper-map.md).
 
 The numerical core is compiled with Numba and reads the flat parameter array of
-:mod:`quadmrac.params`, so parameters may change from one step to the next.
+:mod:`quadmrac.model.params`, so parameters may change from one step to the next.
 """
 
 from __future__ import annotations

@@ -56,8 +56,8 @@ from pathlib import Path
 import numpy as np
 
 from .disturbances import Disturbance, DisturbanceError, ParameterSchedule
-from .params import MODELS, ParameterError, QuadrotorParams
-from .plant import N_STATE, hover_state
+from ..model.params import MODELS, ParameterError, QuadrotorParams
+from ..model.plant import N_STATE, hover_state
 from .trajectories import Trajectory, TrajectoryError, make_trajectory
 
 TOP_KEYS = ("name", "description", "duration", "seed", "initial_state", "trajectory", "plant",
@@ -229,7 +229,7 @@ class Scenario:
 
 # ----- loading ------------------------------------------------------------------------------
 def _shipped():
-    return resources.files("quadmrac") / "scenarios"
+    return resources.files("quadmrac.world") / "scenarios"
 
 
 def scenario_names() -> list[str]:

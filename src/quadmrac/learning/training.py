@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .control import nnmrac
-from .neural import save_ffnn, train_lm
-from .params import QuadrotorParams
-from .plant import hover_state
-from .scenario import Scenario
-from .trajectories import Trajectory, TrajectorySample
-from . import weights as W
+from .. import __version__
+from ..control import nnmrac
+from .networks import save_ffnn, train_lm
+from ..model.params import QuadrotorParams
+from ..model.plant import hover_state
+from ..world.scenario import Scenario
+from ..world.trajectories import Trajectory, TrajectorySample
+from . import loader as W
 
 N_POSITION_SAMPLES = 5000
 N_EXCITATION_FLIGHTS = 5
@@ -76,7 +76,7 @@ class Excitation(Trajectory):
 def generate_position_data(params: QuadrotorParams, seed: int, n_samples: int = N_POSITION_SAMPLES,
                            progress=None):
     """(X (n, 12), Y (n, 9), spec) from MRAC flights on seeded excitation paths."""
-    from .simulate import simulate
+    from ..sim.simulate import simulate
 
     rng = np.random.default_rng(seed)
     xs, ys = [], []
@@ -134,7 +134,7 @@ def _json_safe(obj):
 def train_all(out_dir, seed: int = DEFAULT_SEED, params: QuadrotorParams | None = None,
               progress=None, figures: bool = True) -> dict:
     """Train every network, write them to ``out_dir`` (atomically, file by file), return a summary."""
-    from .control import rnnstr
+    from ..control import rnnstr
 
     params = params or QuadrotorParams()
     out = Path(out_dir)
@@ -160,7 +160,7 @@ def train_all(out_dir, seed: int = DEFAULT_SEED, params: QuadrotorParams | None 
         if progress:
             progress(1)
     if figures:
-        from .plots_training import save_training_figures
+        from ..analysis.plots_training import save_training_figures
 
         save_training_figures(out / "figures", rec, net, data, reports)
     return summary

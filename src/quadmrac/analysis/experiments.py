@@ -32,8 +32,8 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
-from .flightlog import atomic_write_text, check_output_dir, new_output_dir, publish_output_dir
+from .. import __version__
+from ..sim.flightlog import atomic_write_text, check_output_dir, new_output_dir, publish_output_dir
 from .metrics import flight_metrics, metrics_to_json
 
 SCENARIOS = ("helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow")
@@ -71,8 +71,8 @@ class Flight:
 
 
 def _fly_one(job: Flight):
-    from .scenario import load_scenario
-    from .simulate import simulate
+    from ..world.scenario import load_scenario
+    from ..sim.simulate import simulate
 
     sc = load_scenario(job.scenario)
     log = simulate(sc, job.controller, duration=job.duration, weights=job.weights)
@@ -81,8 +81,8 @@ def _fly_one(job: Flight):
 
 def warm_up(weights=None) -> None:
     """Compile (or load from cache) every kernel once, in this process."""
-    from .scenario import load_scenario
-    from .simulate import simulate
+    from ..world.scenario import load_scenario
+    from ..sim.simulate import simulate
 
     sc = load_scenario("helical")
     for c in ("lqr", "mrac", PROPOSED):
@@ -176,7 +176,7 @@ def make_figures(logs: dict, outdir: Path) -> list[tuple[str, str]]:
 
 def check_inputs(out, weights=None) -> Path:
     """Fail early, before any output or progress bar: the weights and the output folder."""
-    from .weights import load_weights
+    from ..learning.loader import load_weights
 
     load_weights(weights)
     return check_output_dir(out, "report.html")
@@ -187,8 +187,8 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
     """Run the experiment matrix and write every output; returns a summary dict."""
     from .claims import evaluate_claims, save_claims
     from .report import build_report
-    from .scenario import load_scenario
-    from .weights import load_weights
+    from ..world.scenario import load_scenario
+    from ..learning.loader import load_weights
     out = check_inputs(out, weights)
     t0 = time.perf_counter()
     duration = QUICK_DURATION if quick else None

@@ -3,7 +3,7 @@
 :data:`CLAIMS` restates each claim in one sentence with an id (C1..C5).
 :func:`evaluate_claims` takes the metrics dicts of the paper's experiment matrix (scenarios
 :data:`SCENARIOS` x controllers :data:`CONTROLLERS`, one dict per flight, as returned by
-:func:`quadmrac.metrics.flight_metrics` or read back from its JSON) and returns one result per
+:func:`quadmrac.analysis.metrics.flight_metrics` or read back from its JSON) and returns one result per
 claim::
 
     {"id": "C1", "claim": "...", "source": "...", "verdict": "holds" | "partly" |
@@ -12,7 +12,7 @@ claim::
 The verdict is computed from the metrics by the rule stated in ``rule``; nothing is typed by
 hand. ``evidence`` is a short sentence with the numbers the verdict rests on, ``numbers`` the
 same numbers as a JSON-friendly dict (floats may be ``inf`` for a diverged flight or ``nan``
-for a value that cannot be computed; :func:`quadmrac.metrics.metrics_to_json` writes both as
+for a value that cannot be computed; :func:`quadmrac.analysis.metrics.metrics_to_json` writes both as
 ``null``).
 
 Conventions shared by the rules:
@@ -32,8 +32,8 @@ import math
 import statistics
 from dataclasses import dataclass
 
-from .flightlog import atomic_write_text
-from .params import QuadrotorParams
+from ..sim.flightlog import atomic_write_text
+from ..model.params import QuadrotorParams
 
 SCENARIOS = ("helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow")
 NOMINAL_SCENARIOS = ("helical", "main")
@@ -469,7 +469,7 @@ def _c5(table) -> dict:
 def evaluate_claims(rows: list[dict]) -> list[dict]:
     """The verdict of every claim in :data:`CLAIMS`, in order, from the flights' metrics.
 
-    ``rows``: one metrics dict per flight (keys of :mod:`quadmrac.metrics`; ``None`` stands
+    ``rows``: one metrics dict per flight (keys of :mod:`quadmrac.analysis.metrics`; ``None`` stands
     for NaN as in the JSON files). Raises ``ValueError`` if a row lacks its scenario or
     controller name or two rows are the same (scenario, controller) pair.
     """
@@ -487,7 +487,7 @@ def claims_markdown(results: list[dict]) -> str:
         "# The paper's claims, tested",
         "",
         "Verdicts are computed from the flights' metrics by the rule in the last column "
-        "(`quadmrac.claims`).",
+        "(`quadmrac.analysis.claims`).",
         "",
         "| id | claim | verdict | evidence | rule |",
         "|---|---|---|---|---|",

@@ -1,6 +1,6 @@
 """The multi-rate closed loop and the FlightLog it records.
 
-One plant step of ``dt`` (RK4, :mod:`quadmrac.plant`) per loop iteration; the position law
+One plant step of ``dt`` (RK4, :mod:`quadmrac.model.plant`) per loop iteration; the position law
 runs every ``pos_every`` steps, the attitude law every ``att_every`` steps, and their outputs
 are held in between (zero-order hold). The rotor speeds are recomputed (allocation, eq. 18)
 whenever a law has run. Everything the loop needs is computed beforehand as arrays: the
@@ -24,11 +24,11 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from .control import stack as stacks
+from ..control import stacks
 from .flightlog import FlightLog
-from .params import QuadrotorParams
-from .plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
-from .plant import rotor_speeds_from_controls
+from ..model.params import QuadrotorParams
+from ..model.plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
+from ..model.plant import rotor_speeds_from_controls
 
 NA = stacks.mrac.N_ADAPTIVE  # adaptive parameters per axis
 CRASH_SPEED = 2.0  # m/s: touching the ground faster than this is a crash
@@ -159,7 +159,7 @@ def _prepare(scenario, controller: str, duration, weights) -> dict:
     att_period = 1.0 / scenario.attitude_rate_hz
     nets = None
     if info.neural:
-        from .weights import load_weights
+        from ..learning.loader import load_weights
 
         nets = weights if isinstance(weights, dict) else load_weights(weights)
         if info.attitude_law == stacks.LAW_RNNSTR:
@@ -253,7 +253,7 @@ def simulate(scenario, controller: str, duration: float | None = None,
     """Fly ``scenario`` with the controller stack named ``controller``; return its FlightLog.
 
     ``weights`` (neural stacks only): a folder of trained networks, or the dict that
-    :func:`quadmrac.weights.load_weights` returns; default: the networks shipped in the package.
+    :func:`quadmrac.learning.loader.load_weights` returns; default: the networks shipped in the package.
     """
     prep = _prepare(scenario, controller, duration, weights)
     wall0 = time.perf_counter()
@@ -284,7 +284,7 @@ def simulate_batch(scenarios, controller: str, duration: float | None = None,
     rates and duration. The flights run in parallel threads; each gives exactly the FlightLog
     that :func:`simulate` gives for it alone.
     """
-    from .weights import load_weights
+    from ..learning.loader import load_weights
 
     if not scenarios:
         raise ValueError("simulate_batch needs at least one scenario")

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import N_PARAMS, P_CAP, P_CAQ, P_CAR, P_CDX, P_CDY, P_CDZ, P_JXX, P_JYY, P_JZZ
+from ..model.params import N_PARAMS, P_CAP, P_CAQ, P_CAR, P_CDX, P_CDY, P_CDZ, P_JXX, P_JYY, P_JZZ
 
 TARGETS = ("force", "torque")
 AXES = ("x", "y", "z")

@@ -1,0 +1,1 @@
+"""Metrics, claims, plots, the report and the experiment matrix."""

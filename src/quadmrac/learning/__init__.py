@@ -1,0 +1,1 @@
+"""Networks, their training (LM, NARX, online rules) and the shipped weights."""

@@ -1,0 +1,1 @@
+"""The compiled closed loop, batch flights and the FlightLog."""

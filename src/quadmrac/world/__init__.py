@@ -1,0 +1,1 @@
+"""What the vehicle flies through: trajectories, disturbances, scenarios."""
