@@ -69,7 +69,7 @@ def train(out, seed, no_figures) -> None:
 
     if seed < 0:
         raise UsageError(f"--seed must be an integer >= 0, got {seed}")
-    from .sim.flightlog import check_output_dir
+    from .io import check_output_dir
 
     check_output_dir(out, "position_ffnn.json")
     with tqdm(total=N_EXCITATION_FLIGHTS + 3, desc="training", unit="step") as bar:

@@ -10,7 +10,8 @@ import shutil
 from pathlib import Path
 
 from .control.stacks import stack_info
-from .sim.flightlog import FlightLog, check_output_dir, new_output_dir, publish_output_dir
+from .io import check_output_dir, new_output_dir, publish_output_dir
+from .sim.flightlog import FlightLog
 from .analysis.metrics import flight_metrics, save_metrics
 from .world.scenario import load_scenario
 from .sim.simulate import simulate

@@ -32,7 +32,7 @@ import math
 import statistics
 from dataclasses import dataclass
 
-from ..sim.flightlog import atomic_write_text
+from ..io import atomic_write_text
 from ..model.params import QuadrotorParams
 
 SCENARIOS = ("helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow")

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
-from ..sim.flightlog import atomic_write_text, check_output_dir, new_output_dir, publish_output_dir
+from ..io import atomic_write_text, check_output_dir, new_output_dir, publish_output_dir
 from .metrics import flight_metrics, metrics_to_json
 
 SCENARIOS = ("helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow")

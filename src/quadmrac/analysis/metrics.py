@@ -59,7 +59,8 @@ import numpy as np
 from scipy.integrate import trapezoid
 
 from ..model import quaternion
-from ..sim.flightlog import FlightLog, atomic_write_text
+from ..io import atomic_write_text
+from ..sim.flightlog import FlightLog
 
 METRIC_KEYS = (
     "scenario",

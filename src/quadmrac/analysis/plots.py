@@ -16,14 +16,13 @@ the reason (in the 3-D path: a cross at the last position).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..io import atomic_write
 from ..sim.flightlog import FlightLog
 
 DPI = 110
@@ -244,29 +243,9 @@ FLIGHT_FIGURES = (
 )
 
 
-def _read_umask() -> int:
-    mask = os.umask(0o022)  # the only way to read it; done once, at import
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _read_umask()
-
-
 def save_figure(fig: Figure, path, dpi: int = DPI) -> Path:
-    """Save ``fig`` as PNG at ``path`` atomically (temporary file in the same folder + rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi, format="png")
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Save ``fig`` as PNG at ``path`` atomically."""
+    return atomic_write(path, lambda fh: fig.savefig(fh, dpi=dpi, format="png"))
 
 
 def save_flight_figures(log: FlightLog, outdir, dpi: int = DPI) -> list[Path]:

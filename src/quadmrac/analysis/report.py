@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .. import __version__
 from .claims import CONTROLLERS, SCENARIOS, VERDICTS
-from ..sim.flightlog import atomic_write_text
+from ..io import atomic_write_text
 from .metrics import METRIC_KEYS
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

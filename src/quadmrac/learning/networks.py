@@ -47,8 +47,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +54,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 from numba import njit
+
+from ..io import atomic_write
 
 ARRAY_NAMES = ("x_min", "x_max", "y_min", "y_max", "W1", "b1", "W2", "b2")
 FILE_FORMAT = "quadmrac.ffnn"
@@ -684,22 +684,6 @@ def _base(path) -> Path:
     return p
 
 
-def _atomic_write(target: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def save_ffnn(path_without_ext, net: FFNN, metadata: dict | None = None) -> tuple[Path, Path]:
     """Write ``<path>.npz`` (the eight arrays, ``np.savez``) and ``<path>.json``, atomically.
 
@@ -717,8 +701,8 @@ def save_ffnn(path_without_ext, net: FFNN, metadata: dict | None = None) -> tupl
     except (TypeError, ValueError) as exc:
         raise ValueError(f"save_ffnn: metadata is not JSON-serialisable: {exc}") from None
     arrays = {n: getattr(net, n) for n in ARRAY_NAMES}
-    _atomic_write(npz, lambda f: np.savez(f, **arrays))
-    _atomic_write(js, lambda f: f.write((text + "\n").encode("utf-8")))
+    atomic_write(npz, lambda f: np.savez(f, **arrays))
+    atomic_write(js, lambda f: f.write((text + "\n").encode("utf-8")))
     return npz, js
 
 

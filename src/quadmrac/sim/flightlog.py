@@ -23,13 +23,10 @@ A diverged flight is cut at the divergence: its arrays end at the last finite sa
 from __future__ import annotations
 
 import io
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+from ..io import atomic_write_text
 
 STATE_NAMES = ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3", "wx", "wy", "wz"]
 ARRAY_COLUMNS = {
@@ -98,70 +95,3 @@ class FlightLog:
         np.savetxt(buf, self.table(), delimiter=",", header=",".join(self.columns()),
                    comments="", fmt="%.10g")
         atomic_write_text(path, buf.getvalue())
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _publish(tmp: str, path: str) -> None:
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual mode
-    os.replace(tmp, path)
-
-
-def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` through a temporary file in the same folder and a rename."""
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        _publish(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def check_output_dir(out, marker: str) -> Path:
-    """Refuse an --out that we must not replace: a file, the working folder or one above it,
-    or a non-empty folder that is not an earlier output of ours (it has no ``marker`` file)."""
-    out = Path(out)
-    if out.exists():
-        if not out.is_dir():
-            raise ValueError(f"--out '{out}' exists and is not a directory")
-        here = Path.cwd().resolve()
-        if out.resolve() == here or out.resolve() in here.parents:
-            raise ValueError(f"--out '{out}' is the working folder or contains it; give a new folder")
-        if any(out.iterdir()) and not (out / marker).exists():
-            raise ValueError(f"--out '{out}' exists, is not empty and is not a quadmrac output "
-                             f"(no {marker}); give a new folder or remove it")
-    return out
-
-
-def new_output_dir(out: Path) -> Path:
-    """A temporary sibling folder of ``out`` (usual permissions) to build the output in."""
-    parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=parent))
-    os.chmod(tmp, 0o777 & ~_umask())
-    return tmp
-
-
-def publish_output_dir(tmp: Path, out: Path) -> None:
-    """Put the finished ``tmp`` folder in place of ``out`` (an earlier output is replaced)."""
-    if out.exists():
-        old = out.with_name(f".{out.name}-old-{os.getpid()}")
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
