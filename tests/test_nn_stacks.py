@@ -10,7 +10,7 @@ from quadmrac.analysis.metrics import flight_metrics
 from quadmrac.model.plant import hover_state
 from quadmrac.world.scenario import Scenario, load_scenario, scenario_names
 from quadmrac.sim.simulate import simulate
-from quadmrac.learning.training import Excitation
+from quadmrac.world.trajectories import Excitation
 from quadmrac.learning.loader import load_weights
 
 

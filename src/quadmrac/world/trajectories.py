@@ -360,6 +360,41 @@ class Survey(Trajectory):
 
 
 # ----- factories ----------------------------------------------------------------------------
+class Excitation(Trajectory):
+    """A smooth random path: hover point + sums of sines per axis, faded in over ``fade`` s."""
+
+    name = "excitation"
+
+    def __init__(self, rng: np.random.Generator, centre=(0.0, 0.0, 6.0), amplitude=(6.0, 6.0, 3.0),
+                 n_sines: int = 3, w_range=(0.1, 0.8), fade: float = 5.0):
+        self.centre = np.asarray(centre, dtype=float)
+        self.amp = rng.uniform(0.3, 1.0, (3, n_sines)) * np.asarray(amplitude)[:, None] / n_sines
+        self.w = rng.uniform(*w_range, (3, n_sines))
+        self.phi = rng.uniform(0, 2 * np.pi, (3, n_sines))
+        self.fade = fade
+        self.duration = None
+
+    def sample(self, t) -> TrajectorySample:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        u = np.clip(t / self.fade, 0.0, 1.0)
+        s = u**3 * (10 - 15 * u + 6 * u**2)  # quintic fade-in, C2
+        ds = 30 * u**2 * (1 - u) ** 2 / self.fade
+        dds = 60 * u * (1 - u) * (1 - 2 * u) / self.fade**2
+        arg = self.w[None] * t[:, None, None] + self.phi[None]
+        f = (self.amp[None] * (np.sin(arg) - np.sin(self.phi[None]))).sum(-1)
+        df = (self.amp[None] * self.w[None] * np.cos(arg)).sum(-1)
+        ddf = (-self.amp[None] * self.w[None] ** 2 * np.sin(arg)).sum(-1)
+        pos = self.centre + s[:, None] * f
+        vel = ds[:, None] * f + s[:, None] * df
+        acc = dds[:, None] * f + 2 * ds[:, None] * df + s[:, None] * ddf
+        n = t.size
+        return TrajectorySample(pos, vel, acc, np.zeros(n), np.zeros(n))
+
+    def describe(self) -> dict:
+        return {"name": self.name, "centre": self.centre.tolist(), "amp": self.amp.tolist(),
+                "w": self.w.tolist(), "phi": self.phi.tolist(), "fade": self.fade}
+
+
 def helical(yaw: float = -0.5) -> Helical:
     return Helical(yaw=yaw)
 
