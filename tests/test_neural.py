@@ -1,4 +1,5 @@
-"""Tests of quadmrac.learning.networks: feed-forward net, LM training, NARX, online backprop, files."""
+"""Tests of quadmrac.learning.networks, .lm and .narx: feed-forward net, LM training, NARX,
+online backprop, files."""
 
 from __future__ import annotations
 
@@ -10,11 +11,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from quadmrac.learning.lm import data_range, divide_rand, train_lm
+from quadmrac.learning.narx import narx_regressors, narx_simulate
 from quadmrac.learning.networks import (
-    ARRAY_NAMES, FFNN, WeightsError, data_range, divide_rand, ffnn_forward_one,
-    ffnn_online_update_one, forward, init_ffnn, jacobian, load_ffnn, mapminmax_apply,
-    mapminmax_reverse, narx_regressors, narx_simulate, online_update, pack_params,
-    save_ffnn, train_lm, unpack_params,
+    ARRAY_NAMES, FFNN, WeightsError, ffnn_forward_one, ffnn_online_update_one, forward,
+    init_ffnn, jacobian, load_ffnn, mapminmax_apply, mapminmax_reverse, online_update,
+    pack_params, save_ffnn, unpack_params,
 )
 
 

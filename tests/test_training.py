@@ -11,6 +11,7 @@ import pytest
 
 from quadmrac.learning import loader as W
 from quadmrac.control import rnnstr
+from quadmrac.learning import rnnstr_data, rnnstr_training
 from quadmrac.learning.networks import WeightsError, forward, load_ffnn
 from quadmrac.model.params import QuadrotorParams
 from quadmrac.learning.training import DEFAULT_SEED, generate_position_data, train_position
@@ -67,8 +68,8 @@ def test_shipped_attitude_networks(axis):
     # the controller closed around the TRUE eq. 27 dynamics follows eq. 53 (measured RMSE
     # 8.7e-5 .. 1.2e-4 in quaternion units on fresh random references in [-1, 1])
     rng = np.random.default_rng(1234 + axis)
-    r = rnnstr.random_reference(600, rng)
-    y, ym, u = rnnstr.evaluate_true(ctrl, axis, P, r)
+    r = rnnstr_data.random_reference(600, rng)
+    y, ym, u = rnnstr_data.evaluate_true(ctrl, axis, P, r)
     rmse = float(np.sqrt(np.mean((y - ym) ** 2)))
     assert rmse < 5e-4
     assert rmse < 0.01 * float(np.sqrt(np.mean(ym**2)))  # against doing nothing (u = 0)
@@ -104,7 +105,7 @@ def test_fly_with_corrupt_weights_exits_2(tmp_path):
 
 
 def test_attitude_training_reproduces_shipped_q1():
-    plant, ctrl, report = rnnstr.train_axis(0, P, DEFAULT_SEED)
+    plant, ctrl, report = rnnstr_training.train_axis(0, P, DEFAULT_SEED)
     shipped_p, pmeta = load_ffnn(W.shipped_dir() / W.plant_name("q1"))
     shipped_c, cmeta = load_ffnn(W.shipped_dir() / W.ctrl_name("q1"))
     assert report["plant_test_mse"] == pytest.approx(pmeta["plant_test_mse"], rel=1e-6)

@@ -1,11 +1,12 @@
-"""Small neural networks: a one-hidden-layer feed-forward net, LM training, NARX, online backprop.
+"""Small neural networks: a one-hidden-layer feed-forward net, its kernels, online backprop, files.
 
 The paper (section III-B-2, III-D, III-E) uses MATLAB's default fitting network: one hidden
 layer of ``tansig`` (= tanh) neurons, a linear output layer, ``mapminmax`` normalisation of the
 inputs and targets to [-1, 1], trained by ``trainlm`` with a random 70/15/15 division and early
 stopping; then, in flight, an online back-propagation step (eq. 54-55) whenever the error
-exceeds 0.0005. This module implements those pieces on plain NumPy arrays, plus compiled
-(Numba) single-sample kernels for use inside a compiled flight loop.
+exceeds 0.0005. This module holds the net on plain NumPy arrays, compiled (Numba) single-sample
+kernels for use inside a compiled flight loop, the online update and the file format; the LM
+training is :mod:`quadmrac.learning.lm`, the NARX helpers :mod:`quadmrac.learning.narx`.
 
 Network
 -------
@@ -48,11 +49,10 @@ from __future__ import annotations
 import json
 import math
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg
 from numba import njit
 
 from ..io import atomic_write
@@ -60,7 +60,6 @@ from ..io import atomic_write
 ARRAY_NAMES = ("x_min", "x_max", "y_min", "y_max", "W1", "b1", "W2", "b2")
 FILE_FORMAT = "quadmrac.ffnn"
 FILE_VERSION = 1
-STOP_REASONS = ("goal", "max_epochs", "min_grad", "mu_max", "validation_stop")
 
 
 class WeightsError(ValueError):
@@ -161,19 +160,6 @@ def mapminmax_apply(x, x_min, x_max) -> np.ndarray:
 def mapminmax_reverse(yn, y_min, y_max) -> np.ndarray:
     """MATLAB ``mapminmax('reverse')`` from [-1, 1]: ``(yn + 1) (y_max - y_min) / 2 + y_min``."""
     return (np.asarray(yn, dtype=np.float64) + 1.0) * (y_max - y_min) / 2.0 + y_min
-
-
-def data_range(A, axis=0) -> tuple[np.ndarray, np.ndarray]:
-    """Column-wise (min, max) of data; a constant column gets (c - 1, c + 1) so it maps to 0."""
-    A = np.asarray(A, dtype=np.float64)
-    if A.ndim == 1:
-        A = A[:, None]
-    lo = A.min(axis=axis)
-    hi = A.max(axis=axis)
-    const = ~(hi > lo)
-    lo = np.where(const, lo - 1.0, lo)
-    hi = np.where(const, hi + 1.0, hi)
-    return lo, hi
 
 
 def _range_arrays(r, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -287,229 +273,6 @@ def jacobian(net: FFNN, X) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
-# Levenberg-Marquardt training (MATLAB trainlm semantics)
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class TrainingRecord:
-    """Per-epoch history of :func:`train_lm`; index 0 is the initial net (epoch 0).
-
-    MSEs are in ORIGINAL target units (mean over samples and outputs); NaN for an empty subset.
-    ``gradient`` is ``2 ||J^T e||`` of the training sum of squared errors in the performance
-    units. ``best_epoch`` is the epoch of the returned weights.
-    """
-
-    epoch: np.ndarray
-    train_mse: np.ndarray
-    val_mse: np.ndarray
-    test_mse: np.ndarray
-    mu: np.ndarray
-    gradient: np.ndarray
-    best_epoch: int
-    stop_reason: str
-    train_ind: np.ndarray
-    val_ind: np.ndarray
-    test_ind: np.ndarray
-    performance: str = "original"
-    settings: dict = field(default_factory=dict)
-
-    @property
-    def n_epochs(self) -> int:
-        """Number of LM epochs run (the record has n_epochs + 1 entries)."""
-        return int(self.epoch[-1])
-
-    @property
-    def best_train_mse(self) -> float:
-        return float(self.train_mse[self.best_epoch])
-
-    @property
-    def best_val_mse(self) -> float:
-        return float(self.val_mse[self.best_epoch])
-
-    @property
-    def best_test_mse(self) -> float:
-        return float(self.test_mse[self.best_epoch])
-
-    def to_dict(self) -> dict:
-        """JSON-ready summary and history (NaN -> None)."""
-        def clean(a):
-            return [None if not math.isfinite(v) else float(v) for v in np.asarray(a, float)]
-
-        return {
-            "stop_reason": self.stop_reason, "best_epoch": self.best_epoch,
-            "n_epochs": self.n_epochs, "performance": self.performance,
-            "n_train": int(self.train_ind.size), "n_val": int(self.val_ind.size),
-            "n_test": int(self.test_ind.size),
-            "best_train_mse": clean([self.best_train_mse])[0],
-            "best_val_mse": clean([self.best_val_mse])[0],
-            "best_test_mse": clean([self.best_test_mse])[0],
-            "settings": dict(self.settings),
-            "train_mse": clean(self.train_mse), "val_mse": clean(self.val_mse),
-            "test_mse": clean(self.test_mse), "mu": clean(self.mu),
-            "gradient": clean(self.gradient),
-        }
-
-
-def divide_rand(n: int, split, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """MATLAB ``dividerand``: n_val = round(r_val n), n_test = round(r_test n), train the rest.
-
-    Indices are drawn from one random permutation and returned sorted.
-    """
-    r_train, r_val, r_test = (float(s) for s in split)
-    if min(r_train, r_val, r_test) < 0 or abs(r_train + r_val + r_test - 1.0) > 1e-9:
-        raise ValueError(f"split must be three non-negative ratios summing to 1, got {split}")
-    n_val = int(round(r_val * n))
-    n_test = int(round(r_test * n))
-    n_train = n - n_val - n_test
-    if n_train < 1:
-        raise ValueError(f"split {split} of {n} samples leaves no training samples")
-    perm = _generator(rng).permutation(n)
-    return (np.sort(perm[:n_train]), np.sort(perm[n_train:n_train + n_val]),
-            np.sort(perm[n_train + n_val:]))
-
-
-def train_lm(X, Y, n_hidden: int = 10, seed=0, split=(0.7, 0.15, 0.15), max_epochs: int = 1000,
-             max_fail: int = 6, mu: float = 1e-3, mu_dec: float = 0.1, mu_inc: float = 10.0,
-             min_grad: float = 1e-7, mu_max: float = 1e10, goal: float = 0.0,
-             performance: str = "original") -> tuple[FFNN, TrainingRecord]:
-    """Train a fitting net with Levenberg-Marquardt, as MATLAB ``fitnet`` + ``trainlm`` do.
-
-    X (N, n_in), Y (N, n_out) or (N,). ``seed`` (int or Generator) drives, in this order, the
-    random train/validation/test division (:func:`divide_rand`) and the initial weights
-    (:func:`init_ffnn`); the result is bitwise reproducible for a seed on one machine and
-    BLAS thread count (a different thread count may change the last bits of J^T J). The mapminmax ranges
-    come from all of X and Y (MATLAB configures them on the whole data set).
-
-    Each epoch solves ``(J^T J + mu I) dx = J^T e`` on the training set (e = target - output,
-    J = d output / d theta); the step is accepted if the training MSE decreases, then
-    ``mu *= mu_dec`` (not below 1e-20); otherwise ``mu *= mu_inc`` and the step is retried,
-    up to ``mu_max``. Stopping, checked before each epoch in MATLAB's order: training MSE
-    (performance units) <= goal ("goal"), ``max_epochs`` ("max_epochs"), gradient <= min_grad
-    ("min_grad"), mu >= mu_max ("mu_max"), and the validation MSE not having improved for ``max_fail``
-    consecutive epochs ("validation_stop"; an epoch with an equal MSE does not count).
-    The returned net has the weights of the best-validation epoch (the last epoch if there is
-    no validation set).
-
-    ``performance="original"`` (MATLAB's default, ``normalization='none'``) minimises the MSE
-    in original target units; ``"normalized"`` minimises it on mapminmax-normalised targets
-    (weights all outputs equally). The record's MSEs are in original units either way.
-    """
-    if performance not in ("original", "normalized"):
-        raise ValueError(f"performance must be 'original' or 'normalized', got {performance!r}")
-    X = np.asarray(X, dtype=np.float64)
-    Y = np.asarray(Y, dtype=np.float64)
-    if Y.ndim == 1:
-        Y = Y[:, None]
-    if X.ndim == 1:
-        X = X[:, None]
-    if X.ndim != 2 or Y.ndim != 2 or X.shape[0] != Y.shape[0]:
-        raise ValueError(f"train_lm: X (N, n_in) and Y (N, n_out) expected, got {X.shape}, {Y.shape}")
-    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
-        raise ValueError("train_lm: X and Y must be finite")
-    if max_fail < 1 or max_epochs < 0:
-        raise ValueError(f"max_fail must be >= 1 and max_epochs >= 0, got {max_fail}, {max_epochs}")
-    N, n_in = X.shape
-    n_out = Y.shape[1]
-    g = _generator(seed)
-    tr_i, va_i, te_i = divide_rand(N, split, g)
-    x_min, x_max = data_range(X)
-    y_min, y_max = data_range(Y)
-    net0 = init_ffnn(n_in, n_hidden, n_out, (x_min, x_max), (y_min, y_max), g)
-
-    Xn = mapminmax_apply(X, x_min, x_max)
-    Tn = mapminmax_apply(Y, y_min, y_max)
-    half_range = (y_max - y_min) / 2.0  # original = half_range * normalised (+ offset)
-    scale = half_range if performance == "original" else np.ones(n_out)
-    sq_half = half_range * half_range
-    shapes = (n_in, n_hidden, n_out)
-    Xtr, Ttr = Xn[tr_i], Tn[tr_i]
-    P = n_params(*shapes)
-    eye = np.eye(P)
-
-    def mse_orig(theta, idx):
-        if idx.size == 0:
-            return math.nan
-        yn, _ = _forward_norm(*_split_params(theta, *shapes), Xn[idx])
-        return float(np.mean((Tn[idx] - yn) ** 2 * sq_half))
-
-    def perf_train(theta):
-        yn, _ = _forward_norm(*_split_params(theta, *shapes), Xtr)
-        return float(np.mean(((Ttr - yn) * scale) ** 2))
-
-    def lin_system(theta):
-        yn, J = _jacobian_norm(*_split_params(theta, *shapes), Xtr)
-        J = (J * scale[None, :, None]).reshape(-1, P)
-        e = ((Ttr - yn) * scale).ravel()
-        je = J.T @ e
-        return J.T @ J, je, float(np.mean(e * e)), 2.0 * float(np.sqrt(je @ je))
-
-    theta = pack_params(net0)
-    jj, je, perf, grad = lin_system(theta)
-    hist = {"train": [mse_orig(theta, tr_i)], "val": [mse_orig(theta, va_i)],
-            "test": [mse_orig(theta, te_i)], "mu": [mu], "grad": [grad]}
-    has_val = va_i.size > 0
-    best_theta, best_v, best_epoch = theta.copy(), hist["val"][0], 0
-    val_fail = 0
-    epoch = 0
-    while True:
-        if perf <= goal:
-            stop = "goal"
-        elif epoch >= max_epochs:
-            stop = "max_epochs"
-        elif grad <= min_grad:
-            stop = "min_grad"
-        elif mu >= mu_max:
-            stop = "mu_max"
-        elif has_val and val_fail >= max_fail:
-            stop = "validation_stop"
-        else:
-            stop = None
-        if stop is not None:
-            break
-        while mu <= mu_max:
-            try:
-                dx = scipy.linalg.solve(jj + mu * eye, je, assume_a="pos", check_finite=False)
-            except (np.linalg.LinAlgError, ValueError):
-                dx = None
-            if dx is not None and np.all(np.isfinite(dx)):
-                theta2 = theta + dx
-                perf2 = perf_train(theta2)
-                if perf2 < perf:
-                    theta = theta2
-                    mu = max(mu * mu_dec, 1e-20)
-                    break
-            mu = mu * mu_inc
-        epoch += 1
-        jj, je, perf, grad = lin_system(theta)
-        hist["train"].append(mse_orig(theta, tr_i))
-        hist["val"].append(mse_orig(theta, va_i))
-        hist["test"].append(mse_orig(theta, te_i))
-        hist["mu"].append(mu)
-        hist["grad"].append(grad)
-        v = hist["val"][-1]
-        if has_val:
-            if v < best_v:
-                best_theta, best_v, best_epoch, val_fail = theta.copy(), v, epoch, 0
-            elif v > best_v:
-                val_fail += 1
-    if not has_val:
-        best_theta, best_epoch = theta, epoch
-    net = unpack_params(best_theta, net0)
-    record = TrainingRecord(
-        epoch=np.arange(epoch + 1), train_mse=np.array(hist["train"]),
-        val_mse=np.array(hist["val"]), test_mse=np.array(hist["test"]),
-        mu=np.array(hist["mu"]), gradient=np.array(hist["grad"]), best_epoch=best_epoch,
-        stop_reason=stop, train_ind=tr_i, val_ind=va_i, test_ind=te_i, performance=performance,
-        settings={"n_hidden": n_hidden, "split": [float(s) for s in split],
-                  "max_epochs": max_epochs, "max_fail": max_fail, "mu": hist["mu"][0],
-                  "mu_dec": mu_dec, "mu_inc": mu_inc, "min_grad": min_grad, "mu_max": mu_max,
-                  "goal": goal, "seed": seed if isinstance(seed, int) else None},
-    )
-    return net, record
-
-
-# --------------------------------------------------------------------------------------------
 # Compiled single-sample kernels
 # --------------------------------------------------------------------------------------------
 
@@ -594,82 +357,6 @@ def online_update(net: FFNN, x, e, lr: float, threshold: float = 0.0005) -> bool
     W1 += lr * np.outer(d_h, xn)
     b1 += lr * d_h
     return True
-
-
-# --------------------------------------------------------------------------------------------
-# NARX
-# --------------------------------------------------------------------------------------------
-
-
-def _narx_check(u, y, nu, ny):
-    if int(nu) != nu or int(ny) != ny or nu < 1 or ny < 1:
-        raise ValueError(f"nu and ny must be integers >= 1, got {nu}, {ny}")
-    u = np.asarray(u, dtype=np.float64)
-    if u.ndim != 1:
-        raise ValueError(f"u must be 1-D, got shape {u.shape}")
-    if y is not None:
-        y = np.asarray(y, dtype=np.float64)
-        if y.shape != u.shape:
-            raise ValueError(f"u and y must have the same 1-D shape, got {u.shape}, {y.shape}")
-    return u, y, int(nu), int(ny)
-
-
-def narx_regressors(u, y, nu: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
-    """Series-parallel (open-loop) NARX data from measured u (N,), y (N,).
-
-    With k0 = max(nu, ny) - 1, for k = k0, ..., N - 2, row k - k0 is::
-
-        X[k - k0] = [y(k), y(k-1), ..., y(k-ny+1), u(k), u(k-1), ..., u(k-nu+1)]  (ny + nu)
-        T[k - k0] = [y(k+1)]                                                        (1,)
-
-    so X has shape (N - k0 - 1, ny + nu) and T (N - k0 - 1, 1). (MATLAB's ``narxnet`` with
-    delays 1:nu and 1:ny predicting y(k) is the same model shifted by one step.)
-    """
-    u, y, nu, ny = _narx_check(u, y, nu, ny)
-    k0 = max(nu, ny) - 1
-    N = u.size
-    M = N - k0 - 1
-    if M < 1:
-        raise ValueError(f"need more than max(nu, ny) = {k0 + 1} samples, got {N}")
-    k = np.arange(k0, N - 1)
-    cols = [y[k - d] for d in range(ny)] + [u[k - d] for d in range(nu)]
-    return np.stack(cols, axis=1), y[k + 1][:, None].copy()
-
-
-@njit(cache=True)
-def _narx_sim_kernel(W1, b1, W2, b2, x_min, x_max, y_min, y_max, u, y, nu, ny, k0):
-    reg = np.empty(ny + nu)
-    out = np.empty(1)
-    for k in range(k0, u.size - 1):
-        for d in range(ny):
-            reg[d] = y[k - d]
-        for d in range(nu):
-            reg[ny + d] = u[k - d]
-        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, reg, out)
-        y[k + 1] = out[0]
-
-
-def narx_simulate(net: FFNN, u, y0, nu: int, ny: int) -> np.ndarray:
-    """Closed-loop (parallel) simulation: the net's own predictions are fed back.
-
-    ``y0`` gives the first max(nu, ny) outputs y(0), ..., y(k0) (a scalar if nu = ny = 1);
-    returns y (N,) with y[:k0+1] = y0 and y(k+1) = net([y(k..k-ny+1), u(k..k-nu+1)]) with
-    the layout of :func:`narx_regressors`.
-    """
-    u, _, nu, ny = _narx_check(u, None, nu, ny)
-    if net.n_in != nu + ny or net.n_out != 1:
-        raise ValueError(f"net has {net.n_in} inputs and {net.n_out} outputs; NARX with "
-                         f"nu={nu}, ny={ny} needs {nu + ny} inputs and 1 output")
-    k0 = max(nu, ny) - 1
-    y0 = np.atleast_1d(np.asarray(y0, dtype=np.float64))
-    if y0.shape != (k0 + 1,):
-        raise ValueError(f"y0 must hold max(nu, ny) = {k0 + 1} initial outputs, got shape {y0.shape}")
-    if u.size < k0 + 1:
-        raise ValueError(f"u must have at least {k0 + 1} samples, got {u.size}")
-    y = np.empty(u.size)
-    y[:k0 + 1] = y0
-    _narx_sim_kernel(*net.arrays(), np.ascontiguousarray(u), y, nu, ny, k0)
-    return y
 
 
 # --------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ parameters) are logged at 50 Hz and 5000 samples are taken evenly from them. A 1
 trained on them with Levenberg-Marquardt and early stopping (70/15/15).
 
 Attitude (RNN-STR): per axis q1, q2, q3, a NARX plant model and a controller network trained
-through it (control/rnnstr.py).
+through it (learning/rnnstr_training.py; the flight law is control/rnnstr.py).
 
 Everything is deterministic for a seed: the excitation paths, the data split, the initial
 weights.
@@ -25,7 +25,8 @@ import numpy as np
 
 from .. import __version__
 from ..control import nnmrac
-from .networks import save_ffnn, train_lm
+from .lm import train_lm
+from .networks import save_ffnn
 from ..model.params import QuadrotorParams
 from ..model.plant import hover_state
 from ..world.scenario import Scenario
@@ -99,7 +100,8 @@ def _json_safe(obj):
 def train_all(out_dir, seed: int = DEFAULT_SEED, params: QuadrotorParams | None = None,
               progress=None, figures: bool = True) -> dict:
     """Train every network, write them to ``out_dir`` (atomically, file by file), return a summary."""
-    from ..control import rnnstr
+    from ..control.rnnstr import H, U_LIM
+    from . import rnnstr_training
 
     params = params or QuadrotorParams()
     out = Path(out_dir)
@@ -113,11 +115,11 @@ def train_all(out_dir, seed: int = DEFAULT_SEED, params: QuadrotorParams | None 
     reports = {}
     for i, ax in enumerate(W.AXES):
         t1 = time.perf_counter()
-        plant, ctrl, report = rnnstr.train_axis(i, params, seed, progress=None)
+        plant, ctrl, report = rnnstr_training.train_axis(i, params, seed, progress=None)
         common = {"axis": ax, "seed": seed, "package_version": __version__,
-                  "sample_time": rnnstr.H, "u_limit": rnnstr.U_LIM,
+                  "sample_time": H, "u_limit": U_LIM,
                   "train_seconds": time.perf_counter() - t1}
-        rep = _json_safe(rnnstr.report_summary(report))
+        rep = _json_safe(rnnstr_training.report_summary(report))
         save_ffnn(out / W.plant_name(ax), plant, {**common, "network": W.plant_name(ax), **rep})
         save_ffnn(out / W.ctrl_name(ax), ctrl, {**common, "network": W.ctrl_name(ax), **rep})
         summary[W.ctrl_name(ax)] = {**common, **rep}

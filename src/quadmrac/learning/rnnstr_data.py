@@ -1,0 +1,361 @@
+"""RNN-STR data and closed loops: plant eq. 27, reference model eq. 53, signals, evaluation.
+
+The plant of eq. 27 per axis discretised exactly, the reference model eq. 53, the
+identification data and random reference sequences, and the controller closed around the
+plant-model network or the exact plant (compiled loops, simulation and evaluation).
+
+The method is described in :mod:`quadmrac.learning.rnnstr_training`; the flight law in
+:mod:`quadmrac.control.rnnstr`.
+
+Conventions of every closed-loop simulation here: arrays have the length n of the reference
+sequence; y(0) = y(-1) = 0, u(-1) = 0, y_m(0) = y_m'(0) = 0; at step k = 0 .. n-1 the
+controller computes u(k) from r(k), y(k), y(k-1), u(k-1), and (for k < n - 1) the plant gives
+y(k+1). The reference model is stepped with the same r(k): y_m(k+1) = C (Ad x_m(k) + Bd r(k)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.linalg import expm
+
+from ..control.reference import ATTITUDE_MODEL
+from ..control.rnnstr import H, U_LIM, rnnstr_step_into
+from ..model.params import QuadrotorParams
+from .networks import FFNN, ffnn_forward_one
+
+Y_LIM = 1.0  # quaternion range of the identification data
+N_PLANT = 5000  # identification samples
+
+# Identification excitation (see plant_data): u = clip(EXC_KP (r - y_s) + d, -U_LIM, U_LIM),
+# y_s = y + (J/Ca) y' the zero-input stopping point of eq. 27.
+EXC_KP = 2.0  # [N m per quaternion unit]
+EXC_R = 0.88  # |r| <= 0.88
+EXC_R_HOLD = (0.25, 2.0)  # reference hold time range [s]
+EXC_DITHER = 0.6  # |d| <= 0.6 N m, uniform
+EXC_DITHER_HOLD = (1, 5)  # dither hold, samples (inclusive)
+EXC_GUARD = 0.89  # beyond |y_s| = 0.89 a dither pushing outward is reversed
+
+# Controller training references (see random_reference).
+REF_RANGE = 1.0  # |r| <= 1
+REF_HOLD = (1.0, 4.0)  # hold time range [s]
+REF_P_EXTREME = 0.25  # share of full-swing levels in the training references
+
+
+# --------------------------------------------------------------------------------------------
+# Plant and reference model
+# --------------------------------------------------------------------------------------------
+
+
+def axis_constants(axis: int, params: QuadrotorParams) -> tuple[float, float]:
+    """(J, Ca) of axis 0, 1, 2 (q1, q2, q3): (Jxx, Cap), (Jyy, Caq), (Jzz, Car)."""
+    if axis not in (0, 1, 2):
+        raise ValueError(f"axis must be 0, 1 or 2 (q1, q2, q3), got {axis!r}")
+    return ((params.Jxx, params.Cap), (params.Jyy, params.Caq), (params.Jzz, params.Car))[axis]
+
+
+def plant_discrete(axis: int, params: QuadrotorParams,
+                   h: float = H) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad (2, 2), Bd (2,)) of eq. 27 for ``axis``, state [q, q'], exact ZOH at h.
+
+    x(k+1) = Ad x(k) + Bd V(k), from ``expm`` of the augmented matrix [[A, B], [0, 0]] h.
+    """
+    if not h > 0:
+        raise ValueError(f"sample time must be > 0, got {h!r}")
+    J, ca = axis_constants(axis, params)
+    m = np.zeros((3, 3))
+    m[0, 1] = 1.0
+    m[1, 1] = -ca / J
+    m[1, 2] = 0.5 / J
+    e = expm(m * h)
+    return np.ascontiguousarray(e[:2, :2]), e[:2, 2].copy()
+
+
+def reference_discrete(h: float = H) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of eq. 53 (``ATTITUDE_MODEL``), exact ZOH at h."""
+    ad, bd = ATTITUDE_MODEL.discretize(h)
+    return np.ascontiguousarray(ad), np.ascontiguousarray(bd)
+
+
+@njit(cache=True)
+def _ref_sim(ad, bd, r, ym):
+    x0 = 0.0
+    x1 = 0.0
+    ym[0] = 0.0
+    for k in range(r.size - 1):
+        n0 = ad[0, 0] * x0 + ad[0, 1] * x1 + bd[0] * r[k]
+        n1 = ad[1, 0] * x0 + ad[1, 1] * x1 + bd[1] * r[k]
+        x0 = n0
+        x1 = n1
+        ym[k + 1] = x0
+
+
+def reference_output(r, h: float = H) -> np.ndarray:
+    """Output y_m (n,) of eq. 53 driven by r (n,), from rest (see the module doc)."""
+    r = np.ascontiguousarray(np.asarray(r, dtype=np.float64))
+    if r.ndim != 1 or r.size < 1:
+        raise ValueError(f"r must be a non-empty 1-D array, got shape {r.shape}")
+    ad, bd = reference_discrete(h)
+    ym = np.empty(r.size)
+    _ref_sim(ad, bd, r, ym)
+    return ym
+
+
+def random_reference(n: int, rng, amplitude: float = REF_RANGE, hold=REF_HOLD,
+                     h: float = H, p_extreme: float = 0.0) -> np.ndarray:
+    """Piecewise-constant r (n,), each level held for a whole number of samples drawn
+    uniformly in [hold[0], hold[1]] seconds (rounded).
+
+    Levels are uniform in [-amplitude, amplitude]; with probability ``p_extreme`` a level is
+    instead the extreme of the sign opposite to the previous level (a full swing, so the
+    sequence reaches the largest steps the range allows). ``rng``: Generator or seed.
+    """
+    g = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    lo = max(1, int(round(hold[0] / h)))
+    hi = max(lo, int(round(hold[1] / h)))
+    r = np.empty(n)
+    k = 0
+    level = 0.0
+    while k < n:
+        m = int(g.integers(lo, hi + 1))
+        if p_extreme > 0.0 and g.uniform() < p_extreme:
+            level = -amplitude if level > 0.0 else amplitude
+        else:
+            level = g.uniform(-amplitude, amplitude)
+        r[k:k + m] = level
+        k += m
+    return r
+
+
+def _dither(n: int, g: np.random.Generator, amplitude: float, hold=(1, 5)) -> np.ndarray:
+    """Piecewise-constant dither (n,): uniform in +-amplitude, held hold[0]..hold[1] samples."""
+    d = np.empty(n)
+    k = 0
+    while k < n:
+        m = int(g.integers(hold[0], hold[1] + 1))
+        d[k:k + m] = g.uniform(-amplitude, amplitude)
+        k += m
+    return d
+
+
+# --------------------------------------------------------------------------------------------
+# Identification data
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _excite(ad, bd, r, d, kp, u_lim, guard, y, u):
+    tau = ad[0, 1] / (1.0 - ad[1, 1])  # y_s = y + tau x1: J/Ca, from the discrete model
+    x0 = 0.0
+    x1 = 0.0
+    for k in range(r.size):
+        y[k] = x0
+        ys = x0 + tau * x1
+        dk = d[k]
+        if (ys > guard and dk > 0.0) or (ys < -guard and dk < 0.0):
+            dk = -dk
+        v = kp * (r[k] - ys) + dk
+        if v > u_lim:
+            v = u_lim
+        elif v < -u_lim:
+            v = -u_lim
+        u[k] = v
+        n0 = ad[0, 0] * x0 + ad[0, 1] * x1 + bd[0] * v
+        n1 = ad[1, 0] * x0 + ad[1, 1] * x1 + bd[1] * v
+        x0 = n0
+        x1 = n1
+
+
+def plant_data(axis: int, params: QuadrotorParams, seed, n: int = N_PLANT,
+               h: float = H) -> tuple[np.ndarray, np.ndarray]:
+    """Identification data (u (n,), y (n,)) of the exact discretised eq. 27 for ``axis``.
+
+    The open-loop plant integrates, so the data are taken in a stabilising loop with a
+    random dither (section III-D gives only the ranges |u| <= 1.1 N m, |y| <= 1)::
+
+        u(k) = clip(EXC_KP (r(k) - y_s(k)) + d(k), -U_LIM, U_LIM),   y_s = y + (J/Ca) y'
+
+    y_s is where q_i would stop with no input (a PD law with derivative gain EXC_KP J/Ca).
+    r piecewise constant, uniform in [-EXC_R, EXC_R], held EXC_R_HOLD seconds; d uniform in
+    [-EXC_DITHER, EXC_DITHER], held EXC_DITHER_HOLD samples; when |y_s| > EXC_GUARD a dither
+    pushing outward is reversed. Then u pushes inward whenever |y_s| > EXC_GUARD (as
+    EXC_R < EXC_GUARD), and, since eq. 27's response to an input of one sign is monotone,
+    |y| <= EXC_GUARD + U_LIM h / (2 Ca) (= 1.00 for Table 1). Start at rest. ``seed``: int or
+    Generator (r first, then d). Needs Ca > 0; raises if the output leaves [-1, 1].
+    """
+    g = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    _, ca = axis_constants(axis, params)
+    if not ca > 0:
+        raise ValueError(f"plant_data: axis {axis} needs rotational drag Ca > 0, got {ca!r}")
+    ad, bd = plant_discrete(axis, params, h)
+    r = random_reference(n, g, EXC_R, EXC_R_HOLD, h)
+    d = _dither(n, g, EXC_DITHER, EXC_DITHER_HOLD)
+    y = np.empty(n)
+    u = np.empty(n)
+    _excite(ad, bd, r, d, EXC_KP, U_LIM, EXC_GUARD, y, u)
+    if not np.max(np.abs(y)) <= Y_LIM:
+        raise RuntimeError(f"plant_data: axis {axis} output left [-1, 1] "
+                           f"(max |y| = {np.max(np.abs(y)):.3f}); check the parameters")
+    return u, y
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled closed loops, simulation and evaluation
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _model_next(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, y, y_prev, u, u_prev, xp,
+                out):
+    """y(k+1) predicted by the plant-model network from [y(k), y(k-1), u(k), u(k-1)]."""
+    xp[0] = y
+    xp[1] = y_prev
+    xp[2] = u
+    xp[3] = u_prev
+    ffnn_forward_one(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, xp, out)
+    return out[0]
+
+
+@njit(cache=True)
+def _model_loop(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
+                cW1, cb1, cW2, cb2, cx_min, cx_max, cy_min, cy_max, r, u_lim, y, u):
+    """Controller closed around the plant-model network (fed back on itself)."""
+    xc = np.empty(4)
+    xp = np.empty(4)
+    out = np.empty(1)
+    n = r.size
+    y[0] = 0.0
+    y_prev = 0.0
+    u_prev = 0.0
+    for k in range(n):
+        uk = rnnstr_step_into(cW1, cb1, cW2, cb2, cx_min, cx_max, cy_min, cy_max,
+                              r[k], y[k], y_prev, u_prev, u_lim, xc, out)
+        u[k] = uk
+        if k + 1 < n:
+            y[k + 1] = _model_next(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
+                                   y[k], y_prev, uk, u_prev, xp, out)
+        y_prev = y[k]
+        u_prev = uk
+
+
+@njit(cache=True)
+def _true_loop(ad, bd, cW1, cb1, cW2, cb2, cx_min, cx_max, cy_min, cy_max, r, u_lim, y, u):
+    """Controller closed around the exact discretised eq. 27 (from rest)."""
+    xc = np.empty(4)
+    out = np.empty(1)
+    n = r.size
+    x0 = 0.0
+    x1 = 0.0
+    y_prev = 0.0
+    u_prev = 0.0
+    for k in range(n):
+        y[k] = x0
+        uk = rnnstr_step_into(cW1, cb1, cW2, cb2, cx_min, cx_max, cy_min, cy_max,
+                              r[k], x0, y_prev, u_prev, u_lim, xc, out)
+        u[k] = uk
+        n0 = ad[0, 0] * x0 + ad[0, 1] * x1 + bd[0] * uk
+        n1 = ad[1, 0] * x0 + ad[1, 1] * x1 + bd[1] * uk
+        y_prev = x0
+        u_prev = uk
+        x0 = n0
+        x1 = n1
+
+
+@njit(cache=True)
+def _linear_true_loop(ad, bd, c, r, u_lim, y, u):
+    """Linear law u = clip(c . [r, y, y_prev, u_prev]) around eq. 27 (used for the init data)."""
+    n = r.size
+    x0 = 0.0
+    x1 = 0.0
+    y_prev = 0.0
+    u_prev = 0.0
+    for k in range(n):
+        y[k] = x0
+        uk = c[0] * r[k] + c[1] * x0 + c[2] * y_prev + c[3] * u_prev
+        if uk > u_lim:
+            uk = u_lim
+        elif uk < -u_lim:
+            uk = -u_lim
+        u[k] = uk
+        n0 = ad[0, 0] * x0 + ad[0, 1] * x1 + bd[0] * uk
+        n1 = ad[1, 0] * x0 + ad[1, 1] * x1 + bd[1] * uk
+        y_prev = x0
+        u_prev = uk
+        x0 = n0
+        x1 = n1
+
+
+def _as_seq(r) -> np.ndarray:
+    r = np.ascontiguousarray(np.asarray(r, dtype=np.float64))
+    if r.ndim != 1 or r.size < 1 or not np.all(np.isfinite(r)):
+        raise ValueError(f"the reference sequence must be a finite non-empty 1-D array, "
+                         f"got shape {r.shape}")
+    return r
+
+
+def _check_nets(plant_net: FFNN | None, ctrl_net: FFNN) -> None:
+    for name, net in (("plant_net", plant_net), ("ctrl_net", ctrl_net)):
+        if net is not None and (net.n_in != 4 or net.n_out != 1):
+            raise ValueError(f"{name} must have 4 inputs and 1 output, got {net.n_in} and "
+                             f"{net.n_out}")
+
+
+def simulate_model(plant_net: FFNN, ctrl_net: FFNN, r_sequence,
+                   u_lim: float = U_LIM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The controller closed around the plant-model network: (y_hat, y_m, u), each (n,)."""
+    _check_nets(plant_net, ctrl_net)
+    r = _as_seq(r_sequence)
+    y = np.empty(r.size)
+    u = np.empty(r.size)
+    _model_loop(*plant_net.arrays(), *ctrl_net.arrays(), r, float(u_lim), y, u)
+    return y, reference_output(r), u
+
+
+def evaluate_true(ctrl_net: FFNN, axis: int, params: QuadrotorParams, r_sequence,
+                  u_lim: float = U_LIM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The controller closed around the exact discretised eq. 27: (y, y_m, u), each (n,).
+
+    y = q_i of the plant, y_m the output of eq. 53 driven by the same r, u the clipped axis
+    moment; from rest (see the module doc for the timing).
+    """
+    _check_nets(None, ctrl_net)
+    r = _as_seq(r_sequence)
+    ad, bd = plant_discrete(axis, params)
+    y = np.empty(r.size)
+    u = np.empty(r.size)
+    _true_loop(ad, bd, *ctrl_net.arrays(), r, float(u_lim), y, u)
+    return y, reference_output(r), u
+
+
+def _rmse(a, b) -> float:
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
+
+
+@njit(cache=True)
+def _linear_model_loop(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max, c, r, d, u_lim,
+                       y, u_applied, u_law):
+    """Linear law closed around the plant-model network; d (n,) is added to the applied input."""
+    xp = np.empty(4)
+    out = np.empty(1)
+    n = r.size
+    y[0] = 0.0
+    y_prev = 0.0
+    u_prev = 0.0
+    for k in range(n):
+        ul = c[0] * r[k] + c[1] * y[k] + c[2] * y_prev + c[3] * u_prev
+        if ul > u_lim:
+            ul = u_lim
+        elif ul < -u_lim:
+            ul = -u_lim
+        u_law[k] = ul
+        uk = ul + d[k]
+        if uk > u_lim:
+            uk = u_lim
+        elif uk < -u_lim:
+            uk = -u_lim
+        u_applied[k] = uk
+        if k + 1 < n:
+            y[k + 1] = _model_next(pW1, pb1, pW2, pb2, px_min, px_max, py_min, py_max,
+                                   y[k], y_prev, uk, u_prev, xp, out)
+        y_prev = y[k]
+        u_prev = uk
