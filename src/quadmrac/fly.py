@@ -9,7 +9,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from .control.stacks import stack_info
+from .control.stacks import get_stack
 from .io import check_output_dir, new_output_dir, publish_output_dir
 from .sim.flightlog import FlightLog
 from .analysis.metrics import flight_metrics, save_metrics
@@ -20,7 +20,7 @@ from .sim.simulate import simulate
 def prepare(scenario: str, controller: str, duration: float | None = None,
             seed: int | None = None, weights=None):
     """Load and check everything a flight needs before anything is written."""
-    info = stack_info(controller)
+    info = get_stack(controller)
     nets = None
     if info.neural:
         from .learning.loader import load_weights

@@ -14,9 +14,13 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from scipy.linalg import solve_continuous_are
 
 from ..model.params import QuadrotorParams
+from . import mrac
+from .conversion import body_moments, convert
+from .law import CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_P, REF_V, REF_YAW, Law, LawSpec, make_law
 
 
 def axis_gain(b: float, q: float = 1.0, r: float = 1.0) -> np.ndarray:
@@ -49,3 +53,62 @@ def position_gain(params: QuadrotorParams) -> np.ndarray:
 def attitude_gain(params: QuadrotorParams) -> np.ndarray:
     """3 x 6 gain of eq. 69 (layout [e_q1, e_q1_dot, ...]); magnitudes, sign folded in."""
     return _block([np.abs(axis_gain(-1.0 / (2.0 * j))) for j in (params.Jxx, params.Jyy, params.Jzz)])
+
+
+# ----- the laws (contract: control/law.py; layout of control/mrac.py's levels) ---------------
+# LQR tracks the desired trajectory itself; it also runs the reference models (eq. 38 / 53)
+# so that model-following errors are measured the same way for every stack.
+
+
+@njit(cache=True)
+def position_tick(law, x, ref, out):
+    """u = k1 (p_d - p) + k2 (v_d - v) per axis, then the conversion block."""
+    cfg, st, uv = law.cfg, law.state, law.work
+    for i in range(3):
+        c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
+        si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
+        st[mrac.N_AX_STATE + i] = si[mrac.S_XM]
+        uv[i] = c[mrac.C_KX] * (ref[REF_P + i] - x[i]) + c[mrac.C_KX + 1] * (ref[REF_V + i] - x[3 + i])
+        mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2], ref[REF_P + i])
+    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:], out[CMD_QD:CMD_QD + 4])
+    out[CMD_WD:CMD_WD + 3] = 0.0
+
+
+@njit(cache=True)
+def attitude_tick(law, x, cmd, out):
+    """v = k1 (q_d,i - q_i) - k2 q_i' per axis (derivative on the measurement: no kick when
+    q_d jumps at a position update), body moments J G(q)^-1 J^-1 v."""
+    cfg, st, w = law.cfg, law.state, law.work
+    q, qdot, v, m = w[0:4], w[4:7], w[7:10], w[10:13]
+    mrac.measured_quaternion(x, q)
+    mrac.quaternion_vector_rate(q, x, qdot)
+    for i in range(3):
+        c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
+        si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
+        st[mrac.N_AX_STATE + i] = si[mrac.S_XM]
+        r = cmd[CMD_QD + 1 + i]
+        v[i] = c[mrac.C_KX] * (r - q[1 + i]) - c[mrac.C_KX + 1] * qdot[i]
+        mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2], r)
+    body_moments(q, v, cfg[mrac.N_AX_CFG:], m)
+    out[0] = cmd[CMD_U1]
+    out[1:4] = m
+
+
+def build_position(params, dt, x0, networks=None) -> Law:
+    x0 = np.asarray(x0, dtype=float)
+    return make_law(POSITION.id, OUT_ATTITUDE, mrac.level_cfg(params, dt, "position"),
+                    mrac.level_state(mrac.axis_initial_state, x0[:3]), work_size=3)
+
+
+def build_attitude(params, dt, x0, networks=None) -> Law:
+    return make_law(ATTITUDE.id, OUT_MOMENTS, mrac.level_cfg(params, dt, "attitude"),
+                    mrac.level_state(mrac.axis_initial_state, mrac.initial_quaternion(x0)[1:4]),
+                    work_size=13)
+
+
+POSITION = LawSpec("lqr", 0, OUT_ATTITUDE, build_position, position_tick,
+                   ("ref_x", "ref_y", "ref_z"), mrac.log_reference,
+                   "LQR position law (eq. 56-65), Q = I, R = 1")
+ATTITUDE = LawSpec("lqr-att", 10, OUT_MOMENTS, build_attitude, attitude_tick,
+                   ("ref_q1", "ref_q2", "ref_q3"), mrac.log_reference,
+                   "LQR attitude law (eq. 66-69), Q = I, R = 1")

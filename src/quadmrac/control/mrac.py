@@ -33,6 +33,9 @@ import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_lyapunov
 
+from .conversion import body_moments, convert
+from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_P, REF_YAW, Law,
+                  LawSpec, axis_names, make_law)
 from .reference import ReferenceModel
 
 # per-axis layouts -------------------------------------------------------------------------
@@ -127,3 +130,130 @@ def mrac_axis(cfg, st, s, sdot, r, adapt):
         st[S_TH + 1] = min(max(t1, -b1), b1)
     ref_model_step(cfg, st[S_XM:S_XM + 2], r)
     return u
+
+
+# ----- the laws (contract: control/law.py) --------------------------------------------------
+# Position (x, y, z) and attitude (q1, q2, q3) laws share one layout: three axis
+# configurations then the nominal parameters in cfg; three axis states then the
+# reference-model outputs at the last tick (for the log) in state.
+N_AX_CFG = 3 * N_CFG
+N_AX_STATE = 3 * N_STATE
+
+
+@lru_cache(maxsize=64)
+def _level_configs(params, h: float, level: str) -> np.ndarray:
+    """The three axis configurations of a level at sample time h (cached: the LQR gains and
+    the discretised models are the same for every flight with these parameters and rate)."""
+    from . import lqr
+    from .reference import ATTITUDE_MODEL, POSITION_MODEL
+
+    if level == "position":
+        k, model, gains = lqr.position_gain(params), POSITION_MODEL, POSITION_GAINS
+    else:
+        k, model, gains = lqr.attitude_gain(params), ATTITUDE_MODEL, ATTITUDE_GAINS
+    cfg = np.concatenate([axis_config(k[i, 2 * i:2 * i + 2], model, gains, h) for i in range(3)])
+    cfg.flags.writeable = False
+    return cfg
+
+
+def level_cfg(params, h: float, level: str) -> np.ndarray:
+    """cfg of a position or attitude law: three axis configurations + the nominal parameters."""
+    return np.concatenate([_level_configs(params, float(h), level), params.to_array()])
+
+
+def initial_quaternion(x0) -> np.ndarray:
+    """The initial quaternion with q0 >= 0 (the sign the attitude laws measure with)."""
+    q = np.asarray(x0, dtype=float)[6:10]
+    return q if q[0] >= 0 else -q
+
+
+def level_state(init, values) -> np.ndarray:
+    """Three axis states (reference models at ``values``) + their outputs for the log."""
+    return np.concatenate([np.concatenate([init((v, 0.0)) for v in values]),
+                           np.asarray(values, dtype=float)])
+
+
+@njit(cache=True)
+def measured_quaternion(x, q):
+    """The plant's quaternion into ``q`` with the sign that makes q0 >= 0."""
+    sgn = 1.0 if x[6] >= 0.0 else -1.0
+    for i in range(4):
+        q[i] = sgn * x[6 + i]
+
+
+@njit(cache=True)
+def quaternion_vector_rate(q, x, qdot):
+    """q_vec' = 1/2 (q0 w + q_v x w) (eq. 7) into ``qdot`` (3)."""
+    wx, wy, wz = x[10], x[11], x[12]
+    qdot[0] = 0.5 * (q[0] * wx + q[2] * wz - q[3] * wy)
+    qdot[1] = 0.5 * (q[0] * wy + q[3] * wx - q[1] * wz)
+    qdot[2] = 0.5 * (q[0] * wz + q[1] * wy - q[2] * wx)
+
+
+@njit(cache=True)
+def log_levels(law, row):
+    """log_into of the MRAC-type laws: reference-model outputs, then [k_r, theta] per axis."""
+    st = law.state
+    for a in range(3):
+        row[a] = st[N_AX_STATE + a]
+        for c in range(N_ADAPTIVE):
+            row[3 + N_ADAPTIVE * a + c] = st[N_STATE * a + S_KR + c]
+
+
+@njit(cache=True)
+def log_reference(law, row):
+    """log_into of laws that only carry a reference model: its three outputs."""
+    for a in range(3):
+        row[a] = law.state[N_AX_STATE + a]
+
+
+@njit(cache=True)
+def position_tick(law, x, ref, out):
+    """MRAC on x, y, z (eq. 31-41) driven by the desired position, then the conversion block
+    (eq. 44-52): out = [U1, q_d, 0, 0, 0]."""
+    cfg, st, uv = law.cfg, law.state, law.work
+    for i in range(3):
+        si = st[N_STATE * i:N_STATE * (i + 1)]
+        st[N_AX_STATE + i] = si[S_XM]
+        uv[i] = mrac_axis(cfg[N_CFG * i:N_CFG * (i + 1)], si, x[i], x[3 + i], ref[REF_P + i], True)
+    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[N_AX_CFG:], out[CMD_QD:CMD_QD + 4])
+    out[CMD_WD:CMD_WD + 3] = 0.0
+
+
+@njit(cache=True)
+def attitude_tick(law, x, cmd, out):
+    """MRAC on q1, q2, q3 (eq. 31-41 with eq. 27 and 53) toward q_d, body moments
+    J G(q)^-1 J^-1 V: out = [U1, U2, U3, U4]."""
+    cfg, st, w = law.cfg, law.state, law.work
+    q, qdot, v, m = w[0:4], w[4:7], w[7:10], w[10:13]
+    measured_quaternion(x, q)
+    quaternion_vector_rate(q, x, qdot)
+    for i in range(3):
+        si = st[N_STATE * i:N_STATE * (i + 1)]
+        st[N_AX_STATE + i] = si[S_XM]
+        v[i] = mrac_axis(cfg[N_CFG * i:N_CFG * (i + 1)], si, q[1 + i], qdot[i],
+                         cmd[CMD_QD + 1 + i], True)
+    body_moments(q, v, cfg[N_AX_CFG:], m)
+    out[0] = cmd[CMD_U1]
+    out[1:4] = m
+
+
+def build_position(params, dt, x0, networks=None) -> Law:
+    x0 = np.asarray(x0, dtype=float)
+    return make_law(POSITION.id, OUT_ATTITUDE, level_cfg(params, dt, "position"),
+                    level_state(axis_initial_state, x0[:3]), work_size=3)
+
+
+def build_attitude(params, dt, x0, networks=None) -> Law:
+    return make_law(ATTITUDE.id, OUT_MOMENTS, level_cfg(params, dt, "attitude"),
+                    level_state(axis_initial_state, initial_quaternion(x0)[1:4]), work_size=13)
+
+
+POSITION = LawSpec(
+    "mrac", 1, OUT_ATTITUDE, build_position, position_tick,
+    ("ref_x", "ref_y", "ref_z") + axis_names("xyz", ADAPTIVE_NAMES), log_levels,
+    "conventional MRAC (eq. 31-41) on x, y, z, LQR k_x, projection box")
+ATTITUDE = LawSpec(
+    "mrac-att", 11, OUT_MOMENTS, build_attitude, attitude_tick,
+    ("ref_q1", "ref_q2", "ref_q3") + axis_names(("q1", "q2", "q3"), ADAPTIVE_NAMES), log_levels,
+    "conventional MRAC (eq. 31-41, eq. 53) on q1, q2, q3, LQR k_x, projection box")

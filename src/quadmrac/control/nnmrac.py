@@ -35,6 +35,8 @@ from numba import njit
 
 from ..learning.networks import ffnn_forward_one, ffnn_online_update_one
 from . import mrac
+from .conversion import convert
+from .law import CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, REF_P, REF_V, REF_YAW, Law, LawSpec, axis_names, make_law
 
 N_IN, N_OUT, N_HIDDEN = 12, 9, 10
 INPUT_NAMES = [f"{ax}_{n}" for ax in "xyz" for n in ("cmd_err", "vel", "mf_err", "vel_des")]
@@ -127,3 +129,85 @@ def _max_grad_norm2(W1, b1, W2, x_min, x_max, x):
         if g > best:
             best = g
     return best
+
+
+# ----- the laws (contract: control/law.py) --------------------------------------------------
+# cfg:   three MRAC axis configurations, the nominal parameters, [online, lr], the network's
+#        input and target ranges (x_min, x_max, y_min, y_max)
+# icfg:  [n_in, n_hidden, n_out]
+# state: three axis states (N_STATE each), the reference-model outputs at the last tick (3),
+#        the network's weights W1, b1, W2, b2 (changed in flight by the online rule)
+# work:  xin (n_in), yout (n_out), err (n_out), uv (3)
+_C_ONLINE = mrac.N_AX_CFG + 21  # after the nominal parameters (N_PARAMS = 21)
+_S_REF = 3 * N_STATE
+_S_NET = _S_REF + 3
+
+
+@njit(cache=True)
+def position_tick(law, x, ref, out):
+    """The network gives the MRAC parameters of x, y, z (online: it follows the adaptation
+    laws past the 0.0005 dead zone), then the conversion block: out = [U1, q_d, 0, 0, 0]."""
+    cfg, st, w = law.cfg, law.state, law.work
+    n_in, n_h, n_out = law.icfg[0], law.icfg[1], law.icfg[2]
+    o = _C_ONLINE + 2
+    x_min, x_max = cfg[o:o + n_in], cfg[o + n_in:o + 2 * n_in]
+    y_min, y_max = cfg[o + 2 * n_in:o + 2 * n_in + n_out], cfg[o + 2 * n_in + n_out:o + 2 * n_in + 2 * n_out]
+    s = _S_NET
+    W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
+    b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
+    s2 = s + n_h * n_in + n_h
+    W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
+    b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+    xin, yout, err = w[0:n_in], w[n_in:n_in + n_out], w[n_in + n_out:n_in + 2 * n_out]
+    uv = w[n_in + 2 * n_out:n_in + 2 * n_out + 3]
+    axes = st[:3 * N_STATE].reshape((3, N_STATE))
+    for i in range(3):
+        st[_S_REF + i] = axes[i, mrac.S_XM]
+    nn_position_update(cfg[_C_ONLINE] != 0.0, cfg[:mrac.N_AX_CFG].reshape((3, mrac.N_CFG)), axes,
+                       W1, b1, W2, b2, x_min, x_max, y_min, y_max, cfg[_C_ONLINE + 1], x,
+                       ref[REF_P:REF_P + 3], ref[REF_V:REF_V + 3], uv, xin, yout, err)
+    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:_C_ONLINE],
+                          out[CMD_QD:CMD_QD + 4])
+    out[CMD_WD:CMD_WD + 3] = 0.0
+
+
+@njit(cache=True)
+def log_into(law, row):
+    """Reference-model outputs, then the parameters in use [k_r, theta] per axis."""
+    st = law.state
+    for a in range(3):
+        row[a] = st[_S_REF + a]
+        for c in range(mrac.N_ADAPTIVE):
+            row[3 + mrac.N_ADAPTIVE * a + c] = st[N_STATE * a + mrac.S_KR + c]
+
+
+def _build(params, dt, x0, networks, online: bool) -> Law:
+    if networks is None or "position" not in networks:
+        raise ValueError("the NN-MRAC position law needs the trained networks (load_weights)")
+    net = networks["position"]
+    lr = float(networks.get("position_learning_rate", ONLINE_LEARNING_RATE))
+    x0 = np.asarray(x0, dtype=float)
+    cfg = np.concatenate([mrac.level_cfg(params, dt, "position"), [float(online), lr],
+                          net.x_min, net.x_max, net.y_min, net.y_max])
+    state = np.concatenate([mrac.level_state(axis_initial_state, x0[:3]),
+                            net.W1.ravel(), net.b1, net.W2.ravel(), net.b2])
+    n_h, n_in = net.W1.shape
+    n_out = net.W2.shape[0]
+    law_id = ONLINE.id if online else OFFLINE.id
+    return make_law(law_id, OUT_ATTITUDE, cfg, state, work_size=n_in + 2 * n_out + 3,
+                    icfg=(n_in, n_h, n_out))
+
+
+def build_offline(params, dt, x0, networks=None) -> Law:
+    return _build(params, dt, x0, networks, online=False)
+
+
+def build_online(params, dt, x0, networks=None) -> Law:
+    return _build(params, dt, x0, networks, online=True)
+
+
+_LOG = ("ref_x", "ref_y", "ref_z") + axis_names("xyz", mrac.ADAPTIVE_NAMES)
+OFFLINE = LawSpec("nnmrac-offline", 2, OUT_ATTITUDE, build_offline, position_tick, _LOG, log_into,
+                  "FFNN-MRAC position (offline-trained, frozen)", neural=True)
+ONLINE = LawSpec("nnmrac-online", 2, OUT_ATTITUDE, build_online, position_tick, _LOG, log_into,
+                 "FFNN-MRAC position updated online (eq. 54-55)", neural=True)

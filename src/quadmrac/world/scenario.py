@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from .disturbances import Disturbance, DisturbanceError, ParameterSchedule
+from .. import timing
 from ..model.params import MODELS, ParameterError, QuadrotorParams
 from ..model.plant import N_STATE, hover_state
 from .trajectories import Trajectory, TrajectoryError, make_trajectory
@@ -191,10 +192,10 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         """Plant steps to cover ``duration``."""
-        return int(math.ceil(self.duration / self.dt - 1e-9))
+        return timing.n_steps(self.duration, self.dt)
 
     def _steps(self, rate: float) -> int:
-        return int(round(1.0 / (rate * self.dt)))
+        return timing.ticks(1.0 / rate, self.dt, "rate")
 
     @property
     def position_steps(self) -> int:

@@ -1,8 +1,10 @@
 """Desired trajectories: helical (section IV-A), survey (the "main trajectory", IV-B), hover, step.
 
 Every trajectory samples a whole time array at once and returns a :class:`TrajectorySample`
-of world-frame position, velocity and acceleration (z up) and the desired yaw and yaw rate.
-Outside its natural duration a bounded trajectory holds its first / last point at rest.
+of world-frame position, velocity, acceleration and jerk (z up) and the desired yaw, yaw rate
+and yaw acceleration, all analytic; :meth:`TrajectorySample.table` lays them out as the rows
+the control laws read. Outside its natural duration a bounded trajectory holds its first /
+last point at rest.
 
 The survey (aerial photography) trajectory
 ------------------------------------------
@@ -26,7 +28,10 @@ The rest is ours, chosen so the whole flight lasts about two minutes, and config
   take 1.875 D / speed, nearly twice as long on the 45 m return.
 
 Every segment starts and ends at rest with zero acceleration, and each profile is C2 inside,
-so the desired position is C2 everywhere (continuous velocity and acceleration). With the
+so the desired position is C2 everywhere (continuous velocity and acceleration) and its jerk
+is finite everywhere: continuous along the ramp-cruise moves (the smoothstep's derivative
+vanishes at both ends), with a finite jump at the start and end of the minimum-jerk climb and
+landing (60 D / T^3 = 0.90 m/s^3 with the defaults), so no corner needs further smoothing. With the
 defaults the flight lasts 123.8 s. Yaw is constant (``yaw = 0``).
 """
 
@@ -59,6 +64,21 @@ class TrajectorySample(NamedTuple):
     acc: np.ndarray  # (n, 3) [m/s^2]
     yaw: np.ndarray  # (n,) [rad]
     yaw_rate: np.ndarray  # (n,) [rad/s]
+    jerk: np.ndarray | None = None  # (n, 3) [m/s^3]; None: zero
+    yaw_acc: np.ndarray | None = None  # (n,) [rad/s^2]; None: zero
+
+    def table(self) -> np.ndarray:
+        """The samples as the rows the control laws read (control/law.py's REF_* columns):
+        [p (3), v (3), a (3), jerk (3), yaw, yaw rate, yaw acceleration], shape (n, 15)."""
+        n = self.pos.shape[0]
+        out = np.zeros((n, 15))
+        out[:, 0:3], out[:, 3:6], out[:, 6:9] = self.pos, self.vel, self.acc
+        if self.jerk is not None:
+            out[:, 9:12] = self.jerk
+        out[:, 12], out[:, 13] = self.yaw, self.yaw_rate
+        if self.yaw_acc is not None:
+            out[:, 14] = self.yaw_acc
+        return out
 
 
 # ----- option checks ------------------------------------------------------------------------
@@ -108,6 +128,11 @@ def _constant_yaw(n: int, yaw: float) -> tuple[np.ndarray, np.ndarray]:
     return np.full(n, yaw), np.zeros(n)
 
 
+def _sample(pos, vel, acc, jerk, yaw: float) -> "TrajectorySample":
+    n = pos.shape[0]
+    return TrajectorySample(pos, vel, acc, np.full(n, yaw), np.zeros(n), jerk, np.zeros(n))
+
+
 # ----- base ---------------------------------------------------------------------------------
 class Trajectory:
     """A desired trajectory: ``sample(t)`` for a time array, ``describe()`` for the report."""
@@ -142,7 +167,8 @@ class Helical(Trajectory):
         pos = np.stack([c, s, t], axis=1)
         vel = np.stack([-s, c, one], axis=1)
         acc = np.stack([-c, -s, zero], axis=1)
-        return TrajectorySample(pos, vel, acc, *_constant_yaw(t.size, self.yaw))
+        jerk = np.stack([s, -c, zero], axis=1)
+        return _sample(pos, vel, acc, jerk, self.yaw)
 
     def describe(self) -> dict:
         return {"name": self.name, "x": "cos t", "y": "sin t", "z": "t", "yaw": self.yaw}
@@ -162,7 +188,7 @@ class Hover(Trajectory):
         t = _times(t)
         pos = np.tile(self.position, (t.size, 1))
         z = np.zeros((t.size, 3))
-        return TrajectorySample(pos, z, z.copy(), *_constant_yaw(t.size, self.yaw))
+        return _sample(pos, z, z.copy(), z.copy(), self.yaw)
 
     def describe(self) -> dict:
         return {"name": self.name, "position": self.position.tolist(), "yaw": self.yaw}
@@ -171,8 +197,8 @@ class Hover(Trajectory):
 class Step(Trajectory):
     """A position step of ``amplitude`` metres along ``axis`` at ``t_step``, from ``start``.
 
-    The desired position jumps (velocity and acceleration are reported as zero): the reference
-    models of the controllers smooth it. For tests and tuning."""
+    The desired position jumps (velocity, acceleration and jerk are reported as zero): the
+    reference models of the controllers smooth it. For tests and tuning."""
 
     name = "step"
     duration = None
@@ -193,7 +219,7 @@ class Step(Trajectory):
         pos = np.tile(self.start, (t.size, 1))
         pos[t >= self.t_step, AXES.index(self.axis)] += self.amplitude
         z = np.zeros((t.size, 3))
-        return TrajectorySample(pos, z, z.copy(), *_constant_yaw(t.size, self.yaw))
+        return _sample(pos, z, z.copy(), z.copy(), self.yaw)
 
     def describe(self) -> dict:
         return {"name": self.name, "amplitude": self.amplitude, "axis": self.axis,
@@ -207,7 +233,9 @@ def _min_jerk(tau: np.ndarray, dist: float, dur: float):
     s = dist * (10 * t3 - 15 * t3 * tau + 6 * t3 * t2)
     sd = dist / dur * (30 * t2 - 60 * t3 + 30 * t2 * t2)
     sdd = dist / dur**2 * (60 * tau - 180 * t2 + 120 * t3)
-    return s, sd, sdd
+    inside = (tau > 0.0) & (tau < 1.0)  # held at rest outside [0, T]
+    sddd = np.where(inside, dist / dur**3 * (60 - 360 * tau + 360 * t2), 0.0)
+    return s, sd, sdd, sddd
 
 
 def _ramp_cruise(t: np.ndarray, speed: float, ramp: float, cruise: float):
@@ -224,20 +252,25 @@ def _ramp_cruise(t: np.ndarray, speed: float, ramp: float, cruise: float):
     def isig(u):
         return u**4 * (2.5 - 3 * u + u * u)
 
-    s, sd, sdd = np.empty_like(t), np.empty_like(t), np.empty_like(t)
+    def ddsig(u):
+        return 60 * u * (1 - u) * (1 - 2 * u)
+
+    s, sd, sdd, sddd = (np.empty_like(t) for _ in range(4))
     up = t < ramp
     mid = (~up) & (t < ramp + cruise)
     down = ~(up | mid)
     u = t[up] / ramp
     s[up], sd[up], sdd[up] = speed * ramp * isig(u), speed * sig(u), speed / ramp * dsig(u)
+    sddd[up] = speed / ramp**2 * ddsig(u)
     tm = t[mid] - ramp
-    s[mid], sd[mid], sdd[mid] = speed * (ramp / 2 + tm), speed, 0.0
+    s[mid], sd[mid], sdd[mid], sddd[mid] = speed * (ramp / 2 + tm), speed, 0.0, 0.0
     td = np.clip(t[down] - ramp - cruise, 0.0, ramp)
     u = td / ramp
     s[down] = speed * (ramp / 2 + cruise + td - ramp * isig(u))
     sd[down] = speed * (1.0 - sig(u))
     sdd[down] = -speed / ramp * dsig(u)
-    return s, sd, sdd
+    sddd[down] = -speed / ramp**2 * ddsig(u)
+    return s, sd, sdd, sddd
 
 
 class _Segment:
@@ -265,10 +298,11 @@ class _Segment:
 
     def evaluate(self, t_local: np.ndarray):
         if self.profile == "min_jerk":
-            s, sd, sdd = _min_jerk(np.clip(t_local / self.dur, 0, 1), self.dist, self.dur)
+            s, sd, sdd, sddd = _min_jerk(np.clip(t_local / self.dur, 0, 1), self.dist, self.dur)
         else:
-            s, sd, sdd = _ramp_cruise(t_local, self.speed, self.ramp, self.cruise)
-        return (self.p0 + s[:, None] * self.u, sd[:, None] * self.u, sdd[:, None] * self.u)
+            s, sd, sdd, sddd = _ramp_cruise(t_local, self.speed, self.ramp, self.cruise)
+        return (self.p0 + s[:, None] * self.u, sd[:, None] * self.u, sdd[:, None] * self.u,
+                sddd[:, None] * self.u)
 
     def describe(self) -> dict:
         return {"kind": self.kind, "t0": self.t0, "t1": self.t1,
@@ -335,16 +369,16 @@ class Survey(Trajectory):
     def sample(self, t) -> TrajectorySample:
         t = _times(t)
         n = t.size
-        pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        pos, vel, acc, jerk = (np.zeros((n, 3)) for _ in range(4))
         tc = np.clip(t, 0.0, self.duration)
         idx = np.clip(np.searchsorted(self._t0, tc, side="right") - 1, 0, len(self.segments) - 1)
         for k in np.unique(idx):
             m = idx == k
             seg = self.segments[k]
-            pos[m], vel[m], acc[m] = seg.evaluate(tc[m] - seg.t0)
+            pos[m], vel[m], acc[m], jerk[m] = seg.evaluate(tc[m] - seg.t0)
         out = (t < 0.0) | (t > self.duration)  # hold at rest outside the flight
-        vel[out], acc[out] = 0.0, 0.0
-        return TrajectorySample(pos, vel, acc, *_constant_yaw(n, self.yaw))
+        vel[out], acc[out], jerk[out] = 0.0, 0.0, 0.0
+        return _sample(pos, vel, acc, jerk, self.yaw)
 
     def describe(self) -> dict:
         return {
@@ -380,15 +414,19 @@ class Excitation(Trajectory):
         s = u**3 * (10 - 15 * u + 6 * u**2)  # quintic fade-in, C2
         ds = 30 * u**2 * (1 - u) ** 2 / self.fade
         dds = 60 * u * (1 - u) * (1 - 2 * u) / self.fade**2
+        inside = (u > 0.0) & (u < 1.0)
+        ddds = np.where(inside, 60 * (1 - 6 * u + 6 * u**2) / self.fade**3, 0.0)
         arg = self.w[None] * t[:, None, None] + self.phi[None]
         f = (self.amp[None] * (np.sin(arg) - np.sin(self.phi[None]))).sum(-1)
         df = (self.amp[None] * self.w[None] * np.cos(arg)).sum(-1)
         ddf = (-self.amp[None] * self.w[None] ** 2 * np.sin(arg)).sum(-1)
+        dddf = (-self.amp[None] * self.w[None] ** 3 * np.cos(arg)).sum(-1)
         pos = self.centre + s[:, None] * f
         vel = ds[:, None] * f + s[:, None] * df
         acc = dds[:, None] * f + 2 * ds[:, None] * df + s[:, None] * ddf
-        n = t.size
-        return TrajectorySample(pos, vel, acc, np.zeros(n), np.zeros(n))
+        jerk = (ddds[:, None] * f + 3 * dds[:, None] * df + 3 * ds[:, None] * ddf
+                + s[:, None] * dddf)
+        return _sample(pos, vel, acc, jerk, 0.0)
 
     def describe(self) -> dict:
         return {"name": self.name, "centre": self.centre.tolist(), "amp": self.amp.tolist(),

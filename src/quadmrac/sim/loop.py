@@ -1,0 +1,186 @@
+"""The compiled multi-rate closed loop.
+
+One plant step of ``dt`` (RK4, :mod:`quadmrac.model.plant`) per iteration; the position-level
+law runs every ``pos_every`` steps, the attitude-level law every ``att_every`` steps, and
+their outputs are held in between (zero-order hold). The loop knows laws only as
+:class:`~quadmrac.control.law.Law` values: it calls the dispatchers of
+:mod:`quadmrac.control.stacks` (or, for laws outside that table, the laws' own functions
+through :func:`specialise`).
+
+Order within plant step k (t = k dt): position law (if due) -> attitude law (if due) ->
+allocation (if a law ran) -> laws' logs -> world step (true parameters, disturbance force and
+torque at t and x) -> log (if due: the state at t and the inputs applied over [t, t + dt)) ->
+plant step -> divergence checks.
+
+Divergence stops the flight and is a result: a non-finite state, an attitude flip (body z
+pointing below the horizon), a crash (touching the ground faster than ``CRASH_SPEED``) or a
+runaway (more than ``RUNAWAY_DISTANCE`` from the desired position).
+"""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+from numba import njit, prange
+
+from ..control.law import CMD_QD, CMD_WIDTH, OUT_ATTITUDE, OUT_ROTORS, REF_P, Law
+from ..control.stacks import attitude_log, attitude_tick, position_log, position_tick
+from ..model.plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
+from ..model.plant import rotor_speeds_from_controls
+from ..world.world import World, world_step
+
+CRASH_SPEED = 2.0  # m/s: touching the ground faster than this is a crash
+RUNAWAY_DISTANCE = 100.0  # m from the desired position
+
+DIVERGENCE_REASONS = ("", "non-finite state", "attitude flip (body z below the horizon)",
+                      "crash into the ground", "runaway (position error > 100 m)")
+
+# the log arrays, in _fly's argument order
+LOGS = ("log_x", "log_qd", "log_ucmd", "log_uapp", "log_w", "log_force", "log_torque",
+        "log_pos", "log_att")
+
+
+def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every, att_every,
+            log_every, ref, log_x, log_qd, log_ucmd, log_uapp, log_w, log_force, log_torque,
+            log_pos, log_att):
+    x = x0.copy()
+    xn = np.empty(N_STATE)
+    work = np.empty((5, N_STATE))
+    pcmd = np.zeros(CMD_WIDTH)
+    pcmd[CMD_QD] = 1.0
+    acmd = np.zeros(4)
+    u = np.zeros(4)
+    w = np.zeros(4)
+    uapp = np.empty(4)
+    p = world.p0.copy()
+    force = np.zeros(3)
+    torque = np.zeros(3)
+    n_ref = ref.shape[0]
+    n_log = 0
+    status = 0
+    k_end = n_steps
+    for k in range(n_steps + 1):  # the last pass only logs the final state
+        due = False
+        if k % pos_every == 0:
+            position_tick(pos_law, x, ref[k // pos_every], pcmd)
+            if pos_law.output == OUT_ATTITUDE:
+                u[0] = pcmd[0]
+            else:
+                u[:] = pcmd[:4]
+            due = True
+        if has_att and k % att_every == 0:
+            attitude_tick(att_law, x, pcmd, acmd)
+            if att_law.output == OUT_ROTORS:
+                u[:] = acmd
+            else:
+                u[1:4] = acmd[1:4]
+            due = True
+        if due:
+            if (att_law.output if has_att else pos_law.output) == OUT_ROTORS:
+                w[:] = u
+            else:
+                rotor_speeds_from_controls(u, p_nom, w)
+        world_step(world, k * dt, x, p, force, torque)
+        if k % log_every == 0:
+            i = n_log
+            log_x[i] = x
+            position_log(pos_law, log_pos[i])
+            if has_att:
+                attitude_log(att_law, log_att[i])
+            for c in range(4):
+                log_qd[i, c] = pcmd[CMD_QD + c]
+            log_ucmd[i] = u
+            controls_from_rotor_speeds(w, p, uapp)
+            f = ground_effect_factor(x[2], p)
+            for c in range(4):
+                log_uapp[i, c] = f * uapp[c]
+            log_w[i] = w
+            log_force[i] = force
+            log_torque[i] = torque
+            n_log += 1
+        if k == n_steps:
+            break
+        vz_before = x[5]
+        _rk4_step_work(x, w, p, dt, force, torque, xn, work)
+        finite = True
+        for c in range(N_STATE):
+            if not np.isfinite(xn[c]):
+                finite = False
+        if not finite:
+            status = 1
+        elif xn[6] ** 2 + xn[9] ** 2 - xn[7] ** 2 - xn[8] ** 2 < 0.0:
+            status = 2
+        elif xn[2] == 0.0 and vz_before < -CRASH_SPEED:
+            status = 3
+        else:  # against the desired position at the last log tick
+            j = min(((k + 1) // log_every) * (log_every // pos_every), n_ref - 1)
+            ex = xn[0] - ref[j, REF_P]
+            ey = xn[1] - ref[j, REF_P + 1]
+            ez = xn[2] - ref[j, REF_P + 2]
+            if ex * ex + ey * ey + ez * ez > RUNAWAY_DISTANCE ** 2:
+                status = 4
+        if status != 0:
+            k_end = k + 1
+            break
+        x[:] = xn
+    return n_log, status, k_end
+
+
+def _fly_batch_py(pos_id, pos_out, pos_cfg, pos_icfg, pos_state, pos_work,
+                  att_id, att_out, att_cfg, att_icfg, att_state, att_work, has_att,
+                  p_nom, w_p0, w_sched, w_table, x0, dt, n_steps, pos_every, att_every,
+                  log_every, ref, log_x, log_qd, log_ucmd, log_uapp, log_w, log_force,
+                  log_torque, log_pos, log_att, out):
+    for i in prange(x0.shape[0]):
+        pl = Law(pos_id, pos_out, pos_cfg[i], pos_icfg[i], pos_state[i], pos_work[i])
+        al = Law(att_id, att_out, att_cfg[i], att_icfg[i], att_state[i], att_work[i])
+        n, st, ke = _fly(pl, al, has_att, p_nom[i], World(w_p0[i], w_sched[i], w_table[i]),
+                         x0[i], dt, n_steps, pos_every, att_every, log_every, ref[i], log_x[i],
+                         log_qd[i], log_ucmd[i], log_uapp[i], log_w[i], log_force[i],
+                         log_torque[i], log_pos[i], log_att[i])
+        out[i, 0] = n
+        out[i, 1] = st
+        out[i, 2] = ke
+
+
+_fly = njit(cache=True)(_fly_py)
+_fly_batch = njit(cache=True, parallel=True)(_fly_batch_py)
+
+
+def _rebind(fn, name: str, **globals_):
+    g = dict(fn.__globals__)
+    g.update(globals_)
+    f = types.FunctionType(fn.__code__, g, name, fn.__defaults__, fn.__closure__)
+    f.__qualname__ = name
+    return f
+
+
+_SPECIALISED: dict = {}
+
+
+def specialise(position, attitude):
+    """(fly, fly_batch) compiled for two :class:`~quadmrac.control.law.LawSpec` (attitude may
+    be None) whose ticks are not in the stacks table: the same loop, with the laws' own tick
+    and log functions in place of the dispatchers. Compiled on first use (not cached on disk)."""
+    key = (position.tick, position.log_into, None if attitude is None else attitude.tick,
+           None if attitude is None else attitude.log_into)
+    if key not in _SPECIALISED:
+        noop = _noop_log
+        fly = njit(_rebind(_fly_py, "_fly_custom", position_tick=position.tick,
+                           position_log=position.log_into or noop,
+                           attitude_tick=_noop_tick if attitude is None else attitude.tick,
+                           attitude_log=noop if attitude is None else (attitude.log_into or noop)))
+        batch = njit(parallel=True)(_rebind(_fly_batch_py, "_fly_batch_custom", _fly=fly))
+        _SPECIALISED[key] = (fly, batch)
+    return _SPECIALISED[key]
+
+
+@njit(cache=True)
+def _noop_log(law, row):
+    pass
+
+
+@njit(cache=True)
+def _noop_tick(law, x, ref, out):
+    pass
