@@ -11,8 +11,17 @@ the LQR/MRAC attitude laws output), held until the next tick; u_lim is the weigh
 ``u_limit``, ``U_LIM`` = 1.1 N m as trained. The net is a
 :class:`~quadmrac.learning.networks.FFNN` 4 -> 10 tanh -> 1, passed as the arrays of
 ``FFNN.arrays()``. :func:`rnnstr_step` (allocation-free form :func:`rnnstr_step_into`) is
-called by ``control/stacks.py`` once every ``H`` per axis, with y(k-1) and u(k-1) kept from
-the previous tick. The output limit is a clip, in training and flight alike.
+called by the law's tick (:data:`ATTITUDE`, the contract of control/law.py) once every
+sample time of the networks per axis, with y(k-1) and u(k-1) kept from the previous tick;
+the body moments are J G(q)^-1 J^-1 V as for the other attitude laws, and the eq. 53
+reference model runs beside it for the model-following log. The output limit is a clip, in
+training and flight alike.
+
+Layout. cfg: three MRAC-layout axis configurations (the reference model at the law's period),
+the nominal parameters, [u_lim], per axis the input and target ranges (x_min, x_max, y_min,
+y_max). icfg: [n_in, n_hidden, n_out]. state: three axis states, the reference-model outputs
+at the last tick (3), the memories [y(k-1), u(k-1)] per axis (6), per axis the weights W1, b1,
+W2, b2. work: q (4), v (3), moments (3).
 
 How the networks are made (identification data of eq. 27, the NARX plant-model network, the
 controller trained through the frozen plant model so that the loop follows eq. 53) is in
@@ -25,6 +34,9 @@ import numpy as np
 from numba import njit
 
 from ..learning.networks import ffnn_forward_one
+from . import mrac
+from .conversion import body_moments
+from .law import CMD_QD, CMD_U1, OUT_MOMENTS, Law, LawSpec, make_law
 
 H = 0.05  # sample time [s] (section III-D)
 U_LIM = 1.1  # axis moment limit [N m]: 75 % of rated speed in eq. 18 (section III-D)
@@ -61,3 +73,73 @@ def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev
     """
     return rnnstr_step_into(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev,
                             u_lim, np.empty(4), np.empty(1))
+
+
+# ----- the law (contract: control/law.py) --------------------------------------------------
+_C_ULIM = mrac.N_AX_CFG + 21  # after the nominal parameters (N_PARAMS = 21)
+_C_NETS = _C_ULIM + 1
+_S_REF = mrac.N_AX_STATE
+_S_MEM = _S_REF + 3
+_S_NETS = _S_MEM + 6
+
+
+@njit(cache=True)
+def attitude_tick(law, x, cmd, out):
+    """out = [U1, U2, U3, U4] from the three axis controller networks."""
+    cfg, st, w = law.cfg, law.state, law.work
+    n_in, n_h, n_out = law.icfg[0], law.icfg[1], law.icfg[2]
+    n_rng = 2 * n_in + 2 * n_out
+    n_w = n_h * n_in + n_h + n_out * n_h + n_out
+    q, v, m = w[0:4], w[4:7], w[7:10]
+    mrac.measured_quaternion(x, q)
+    u_lim = cfg[_C_ULIM]
+    for i in range(3):
+        c = _C_NETS + i * n_rng
+        x_min, x_max = cfg[c:c + n_in], cfg[c + n_in:c + 2 * n_in]
+        y_min = cfg[c + 2 * n_in:c + 2 * n_in + n_out]
+        y_max = cfg[c + 2 * n_in + n_out:c + n_rng]
+        s = _S_NETS + i * n_w
+        W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
+        b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
+        s2 = s + n_h * n_in + n_h
+        W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
+        b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+        y, r = q[1 + i], cmd[CMD_QD + 1 + i]
+        mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
+        v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, mem[0], mem[1],
+                           u_lim)
+        mem[0] = y
+        mem[1] = v[i]
+        si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
+        st[_S_REF + i] = si[mrac.S_XM]
+        mrac.ref_model_step(cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)], si[mrac.S_XM:mrac.S_XM + 2], r)
+    body_moments(q, v, cfg[mrac.N_AX_CFG:_C_ULIM], m)
+    out[0] = cmd[CMD_U1]
+    out[1:4] = m
+
+
+def build(params, dt, x0, networks=None) -> Law:
+    if networks is None or "attitude_controllers" not in networks:
+        raise ValueError("the RNN-STR attitude law needs the trained networks (load_weights)")
+    ctrl = networks["attitude_controllers"]
+    q = mrac.initial_quaternion(x0)
+    mem = np.zeros(6)
+    mem[0::2] = q[1:4]  # y(k-1) = the current value, u(k-1) = 0
+    cfg = [mrac.level_cfg(params, dt, "attitude"), [float(networks["attitude_u_limit"])]]
+    cfg += [np.concatenate([c.x_min, c.x_max, c.y_min, c.y_max]) for c in ctrl]
+    state = [mrac.level_state(mrac.axis_initial_state, q[1:4]), mem]
+    state += [np.concatenate([c.W1.ravel(), c.b1, c.W2.ravel(), c.b2]) for c in ctrl]
+    n_h, n_in = ctrl[0].W1.shape
+    return make_law(ATTITUDE.id, OUT_MOMENTS, np.concatenate(cfg), np.concatenate(state),
+                    work_size=10, icfg=(n_in, n_h, ctrl[0].W2.shape[0]))
+
+
+def period(networks) -> float:
+    """The networks' own sample time [s]."""
+    return float(networks["attitude_sample_time"])
+
+
+ATTITUDE = LawSpec("rnnstr-att", 12, OUT_MOMENTS, build, attitude_tick,
+                   ("ref_q1", "ref_q2", "ref_q3"), mrac.log_reference,
+                   "RNN-STR attitude (section III-D): NARX-trained controller networks, 20 Hz",
+                   neural=True, period=period)

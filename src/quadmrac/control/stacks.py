@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from . import lqr, mrac, nnmrac, rnnstr_law
+from . import lqr, mrac, nnmrac, rnnstr
 from .law import OUT_ATTITUDE, LawSpec
 
 
@@ -63,14 +63,14 @@ _TABLE = (
           "LQR position and attitude laws (eq. 56-69), Q = I, R = 1"),
     Stack("mrac", mrac.POSITION, mrac.ATTITUDE,
           "conventional MRAC (eq. 31-41) on x, y, z and q1, q2, q3, LQR k_x"),
-    Stack("nnmrac-offline", nnmrac.OFFLINE, rnnstr_law.ATTITUDE,
+    Stack("nnmrac-offline", nnmrac.OFFLINE, rnnstr.ATTITUDE,
           "FFNN-MRAC position (offline-trained, frozen) + RNN-STR attitude"),
-    Stack("nnmrac-online", nnmrac.ONLINE, rnnstr_law.ATTITUDE,
+    Stack("nnmrac-online", nnmrac.ONLINE, rnnstr.ATTITUDE,
           "FFNN-MRAC position updated online (eq. 54-55) + RNN-STR attitude"),
     # ablations (not in the paper's matrix): which half of a neural stack makes the difference
     Stack("nnmrac-online+mrac-att", nnmrac.ONLINE, mrac.ATTITUDE,
           "ablation: online FFNN-MRAC position + MRAC attitude"),
-    Stack("mrac+rnnstr-att", mrac.POSITION, rnnstr_law.ATTITUDE,
+    Stack("mrac+rnnstr-att", mrac.POSITION, rnnstr.ATTITUDE,
           "ablation: MRAC position + RNN-STR attitude"),
 )
 STACKS = {s.name: s for s in _TABLE}
@@ -115,7 +115,7 @@ def attitude_tick(law, x, cmd, out):
     elif law.id == 11:
         mrac.attitude_tick(law, x, cmd, out)
     elif law.id == 12:
-        rnnstr_law.attitude_tick(law, x, cmd, out)
+        rnnstr.attitude_tick(law, x, cmd, out)
 
 
 @njit(cache=True)
