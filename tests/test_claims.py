@@ -9,9 +9,10 @@ import pytest
 
 from quadmrac.analysis import claims as cl
 from quadmrac.analysis.claims import (
-    CLAIMS, CONTROLLERS, DOES_NOT_HOLD, HOLDS, NOT_EVALUATED, PARTLY, SCENARIOS, VERDICTS,
-    claims_markdown, evaluate_claims, save_claims,
+    CLAIMS, DOES_NOT_HOLD, HOLDS, NOT_EVALUATED, PARTLY, VERDICTS, claims_markdown,
+    evaluate_claims, save_claims,
 )
+from quadmrac.analysis.matrix import CONTROLLERS, SCENARIOS
 from quadmrac.analysis.metrics import metrics_to_json
 
 # Every claim holds with these: the NN stacks track better than the baselines everywhere,

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from quadmrac.learning import loader as W
-from quadmrac.analysis.experiments import CONTROLLERS, PAPER_FIGURES, SCENARIOS
+from quadmrac.analysis.matrix import CONTROLLERS, PAPER_FIGURES, SCENARIOS
 
 
 def run(*args, timeout=600):

@@ -1,8 +1,8 @@
 """The paper's claims (NOTES "Claims to test") and their verdicts, computed from flight metrics.
 
 :data:`CLAIMS` restates each claim in one sentence with an id (C1..C5).
-:func:`evaluate_claims` takes the metrics dicts of the paper's experiment matrix (scenarios
-:data:`SCENARIOS` x controllers :data:`CONTROLLERS`, one dict per flight, as returned by
+:func:`evaluate_claims` takes the metrics dicts of the paper's experiment matrix
+(:mod:`quadmrac.analysis.matrix`: scenarios x controllers, one dict per flight, as returned by
 :func:`quadmrac.analysis.metrics.flight_metrics` or read back from its JSON) and returns one result per
 claim::
 
@@ -34,15 +34,8 @@ from dataclasses import dataclass
 
 from ..io import atomic_write_text
 from ..model.params import QuadrotorParams
-
-SCENARIOS = ("helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow")
-NOMINAL_SCENARIOS = ("helical", "main")
-BASELINES = ("lqr", "mrac")
-NN_STACKS = ("nnmrac-offline", "nnmrac-online")
-CONTROLLERS = BASELINES + NN_STACKS
-FAST = "main-unmatched-fast"
-SLOW = "main-unmatched-slow"
-ONLINE = "nnmrac-online"
+from .matrix import (BASELINES, CONTROLLERS, FAST, NN_STACKS, NOMINAL_SCENARIOS, OFFLINE,
+                     ONLINE, SCENARIOS, SLOW)
 
 HOLDS = "holds"
 PARTLY = "partly"
@@ -204,8 +197,8 @@ def _c1(table) -> dict:
             win = nn < base
             total += 1
             wins += win
-            online_wins += vals["nnmrac-online"] < base
-            offline_wins += vals["nnmrac-offline"] < base
+            online_wins += vals[ONLINE] < base
+            offline_wins += vals[OFFLINE] < base
             bucket = nominal if sc in NOMINAL_SCENARIOS else disturbed
             bucket[0] += win
             bucket[1] += 1

@@ -1,4 +1,4 @@
-"""The paper's experiment matrix (section IV) and `quadmrac reproduce`.
+"""Flying the paper's experiment matrix (section IV, :mod:`.matrix`) and `quadmrac reproduce`.
 
 Every scenario (helical, main, main-matched, main-unmatched-fast, main-unmatched-slow) is
 flown with every controller stack (lqr, mrac, nnmrac-offline, nnmrac-online): 20 flights,
@@ -34,32 +34,10 @@ from pathlib import Path
 
 from .. import __version__
 from ..io import atomic_write_text, check_output_dir, new_output_dir, publish_output_dir
+from .matrix import CONTROLLERS, PAPER_FIGURES, PROPOSED, SCENARIOS
 from .metrics import flight_metrics, metrics_to_json
 
-SCENARIOS = ("helical", "main", "main-matched", "main-unmatched-fast", "main-unmatched-slow")
-CONTROLLERS = ("lqr", "mrac", "nnmrac-offline", "nnmrac-online")
-PROPOSED = "nnmrac-online"
 QUICK_DURATION = 8.0  # s, for --quick
-
-# The paper's figures 13-26: (number, scenario, kind, caption)
-PAPER_FIGURES = [
-    (13, "helical", "path", "3D helical trajectory tracking performance"),
-    (14, "helical", "position", "Translational trajectory tracking for helical path"),
-    (15, "helical", "quaternion", "Desired quaternion tracking for helical path"),
-    (16, "helical", "control", "Required control efforts to track helical path"),
-    (17, "main", "path", "3D main trajectory tracking"),
-    (18, "main", "position", "Translational main trajectory tracking in nominal scenario"),
-    (19, "main", "quaternion", "Quaternion-based rotational trajectory tracking in nominal scenario"),
-    (20, "main", "control", "Control efforts in nominal scenario"),
-    (21, "main-matched", "path", "3D main trajectory tracking in the presence of matched uncertainty"),
-    (22, "main-matched", "position", "Translation tracking in the presence of matched uncertainties"),
-    (23, "main-matched", "quaternion", "Rotation tracking in the presence of matched uncertainties"),
-    (24, "main-matched", "control", "Control efforts in the presence of matched uncertainties"),
-    (25, "main-unmatched-fast", "error",
-     "Tracking performance for quickly varying disturbance for case-1 (d = sin 3t)"),
-    (26, "main-unmatched-slow", "error",
-     "Tracking performance for slowly varying disturbance for case-2 (d = sin 0.03t)"),
-]
 
 
 @dataclass(frozen=True)

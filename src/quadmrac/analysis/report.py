@@ -25,7 +25,8 @@ import shlex
 from pathlib import Path
 
 from .. import __version__
-from .claims import CONTROLLERS, SCENARIOS, VERDICTS
+from .claims import VERDICTS
+from .matrix import CONTROLLERS, SCENARIOS
 from ..io import atomic_write_text
 from .metrics import METRIC_KEYS
 
