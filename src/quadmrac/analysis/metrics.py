@@ -129,12 +129,27 @@ def attitude_error_vector(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
     return sign * qe[..., 1:]
 
 
-def flight_metrics(log: FlightLog, w_max: float) -> dict:
-    """The figures of merit of one flight (keys and windows: see the module docstring).
+def flight_metrics(log: FlightLog, w_max: float | None = None) -> dict:
+    """The figures of merit of one flight.
 
-    ``w_max`` is the rated rotor speed [rad/s] (``QuadrotorParams().w_max``), the upper rotor
-    limit used by ``saturation_fraction``.
+    Parameters
+    ----------
+    log : FlightLog
+        What :func:`quadmrac.simulate` returned (or any log with the same arrays).
+    w_max : float, optional
+        Rated rotor speed [rad/s], the upper rotor limit of ``saturation_fraction``; default:
+        the log's own (``log.w_max``, the flown vehicle's).
+
+    Returns
+    -------
+    dict
+        Plain values (floats, lists of floats, str, bool, None) under the keys of
+        :data:`METRIC_KEYS`; windows and definitions are in the module docstring.
     """
+    if w_max is None:
+        w_max = log.w_max
+    if w_max is None or not np.isfinite(w_max):
+        raise ValueError("flight_metrics: the log has no w_max; pass the rated rotor speed")
     t = np.asarray(log.t, dtype=float).reshape(-1)
     n = t.shape[0]
     state = np.asarray(log.state, dtype=float).reshape(n, 13)

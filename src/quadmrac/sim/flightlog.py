@@ -16,7 +16,8 @@ Columns (n = number of log samples):
     torque_dist  (n, 3)   body-frame disturbance torque [N m]
     adaptive     (n, k)   the controller's adaptive parameters, named by ``adaptive_names``
 
-A diverged flight is cut at the divergence: its arrays end at the last finite sample and
+``max_control`` and ``w_max`` are the flown vehicle's limits (U at rated rotor speed, the rated
+speed itself). A diverged flight is cut at the divergence: its arrays end at the last finite sample and
 ``diverged``, ``diverged_time`` and ``diverged_reason`` say when and why.
 """
 
@@ -66,6 +67,7 @@ class FlightLog:
     controller: str = ""
     duration_s: float = 0.0
     max_control: np.ndarray | None = None
+    w_max: float | None = None
     diverged: bool = False
     diverged_time: float | None = None
     diverged_reason: str = ""

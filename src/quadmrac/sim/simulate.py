@@ -152,7 +152,7 @@ def _finish(prep: dict, a: dict, n_filled: int, status: int, k_end: int, wall: f
         force_dist=a["log_force"][:n], torque_dist=a["log_torque"][:n],
         adaptive=np.hstack([pos_rest, att_rest]), adaptive_names=pos_names + att_names,
         scenario=prep["scenario"].name, controller=stack.name, duration_s=prep["duration"],
-        max_control=prep["params"].max_control, diverged=status != 0,
+        max_control=prep["params"].max_control, w_max=prep["params"].w_max, diverged=status != 0,
         diverged_time=(k_end * dt if status else None),
         diverged_reason=loop.DIVERGENCE_REASONS[status], wall_s=wall,
     )
