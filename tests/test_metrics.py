@@ -240,3 +240,79 @@ def test_short_logs():
     assert empty["flown_s"] == 0.0
     assert math.isnan(empty["rmse_position_m"]) and math.isnan(empty["saturation_fraction"])
     json.loads(json.dumps(empty))  # still serialisable (NaN allowed by default)
+
+
+# ----- the settled window ----------------------------------------------------------------
+def test_settled_rmse_leaves_the_transient_out():
+    log = make_log(TT)  # settle_s = 5 s, the FlightLog default
+    before = TT < 5.0  # 500 samples at 1 m, then 501 (t = 5.0 included) at 0.1 m
+    assert before.sum() == 500
+    log.state[before, 0] = 1.0
+    log.state[~before, 0] = 0.1
+    m = flight_metrics(log, W_MAX)
+    assert log.settle_s == 5.0 and m["settle_s"] == 5.0
+    assert m["rmse_position_settled_m"] == pytest.approx(0.1, rel=1e-15, abs=0)  # to the ulps of the mean
+    assert m["rmse_position_m"] == pytest.approx(math.sqrt((500 * 1.0 + 501 * 0.01) / 1001),
+                                                 rel=1e-12)
+    assert m["rmse_position_m"] == pytest.approx(0.71028550210848, rel=1e-12)
+    # binary-exact values: exactly
+    log.state[~before, 0] = 0.25
+    m = flight_metrics(log, W_MAX)
+    assert m["rmse_position_settled_m"] == 0.25
+    assert m["rmse_position_m"] == pytest.approx(math.sqrt((500 + 501 * 0.0625) / 1001),
+                                                 rel=1e-12)
+    assert m["max_position_error_m"] == 1.0  # the whole-flight keys keep the transient
+
+
+def test_settle_s_from_the_log_and_the_argument():
+    log = make_log(TT, settle_s=9.0)
+    log.state[:, 0] = np.where(TT < 9.0, 2.0, 0.5)
+    m = flight_metrics(log, W_MAX)
+    assert m["settle_s"] == 9.0 and m["rmse_position_settled_m"] == 0.5
+    m = flight_metrics(log, W_MAX, settle_s=0.0)  # the whole flight
+    assert m["settle_s"] == 0.0
+    assert m["rmse_position_settled_m"] == m["rmse_position_m"]
+    assert m["rmse_position_m"] == pytest.approx(math.sqrt((900 * 4.0 + 101 * 0.25) / 1001))
+    # the window starts at t[0] + settle_s: a log that does not start at 0
+    late = make_log(TT + 100.0, settle_s=9.0)
+    late.state[:, 0] = log.state[:, 0]
+    assert flight_metrics(late, W_MAX)["rmse_position_settled_m"] == 0.5
+    for bad in (-1.0, float("nan"), float("inf"), "5", True):
+        with pytest.raises(ValueError, match="settle_s must be a finite number >= 0"):
+            flight_metrics(log, W_MAX, settle_s=bad)
+
+
+def test_flight_shorter_than_settle_s_gives_nan_then_null(tmp_path):
+    t = np.linspace(0.0, 3.0, 151)  # 3 s < 5 s
+    log = make_log(t)
+    log.state[:, 0] = 0.2
+    m = flight_metrics(log, W_MAX)
+    assert math.isnan(m["rmse_position_settled_m"])
+    assert m["rmse_position_m"] == pytest.approx(0.2)
+    path = tmp_path / "metrics.json"
+    save_metrics(path, m)
+    raw = load_metrics(path)
+    assert raw["rmse_position_settled_m"] is None and raw["settle_s"] == 5.0
+    # diverged before settle_s: cut at the divergence, nothing settled either
+    div = make_log(np.linspace(0.0, 4.9, 246), duration_s=20.0, diverged=True,
+                   diverged_time=4.9, diverged_reason="crash")
+    assert math.isnan(flight_metrics(div, W_MAX)["rmse_position_settled_m"])
+    empty = make_log(np.zeros(0), diverged=True, diverged_time=0.0)
+    assert math.isnan(flight_metrics(empty, W_MAX)["rmse_position_settled_m"])
+    # exactly settle_s long: the last sample alone
+    five = make_log(np.linspace(0.0, 5.0, 251))
+    five.state[-1, 1] = 0.3
+    assert flight_metrics(five, W_MAX)["rmse_position_settled_m"] == pytest.approx(0.3)
+
+
+def test_metrics_csv_carries_the_settled_columns():
+    from quadmrac.analysis.experiments import metrics_csv
+
+    log = make_log(TT)
+    log.state[:, 0] = np.where(TT < 5.0, 1.0, 0.25)
+    text = metrics_csv([flight_metrics(log, W_MAX), flight_metrics(log, W_MAX, settle_s=20.0)])
+    header, first, second = [line.split(",") for line in text.splitlines()]
+    row1, row2 = dict(zip(header, first)), dict(zip(header, second))
+    assert header[-2:] == ["rmse_position_settled_m", "settle_s"]
+    assert float(row1["rmse_position_settled_m"]) == 0.25 and float(row1["settle_s"]) == 5.0
+    assert math.isnan(float(row2["rmse_position_settled_m"])) and float(row2["settle_s"]) == 20.0

@@ -42,6 +42,8 @@ def make_rows() -> list[dict]:
                 "diverged_time_s": 4.5 if c == "lqr" and i == 1 else None,
                 "duration_s": 20.0, "flown_s": 20.0, "wall_s": 0.4,
                 "rmse_position_m": e, "rmse_xyz_m": [e / 2] * 3, "max_position_error_m": 3 * e,
+                "rmse_position_settled_m": (None if c == "lqr" and i == 1 else e / 8),
+                "settle_s": 5.0,
                 "rmse_model_following_m": e / 2, "max_model_following_error_m": e,
                 "iae_position": 1.0, "itae_position": None, "rmse_attitude": 0.01,
                 "control_energy": [400.0, 0.1, 0.1, 0.01],
@@ -116,6 +118,20 @@ def test_report_content(report):
     assert "kept &lt;b&gt;" in text  # unknown metric keys are not dropped
     # headline: best of the row bold (nnmrac-online has the lowest error)
     assert '<td class="num best">0.025</td>' in text
+    # ... and the settled RMSE beside it: pos, settled, mf for each controller
+    head = text[text.index('id="headline-table"'):]
+    head = head[:head.index("</table>")]
+    assert head.count("<th>pos</th><th>settled</th><th>mf</th>") == len(CONTROLLERS)
+    assert head.count('colspan="3"') == len(CONTROLLERS)
+    assert "rmse_position_settled_m" in text and "t &gt;= 5 s" in text
+    best = re.findall(r'<td class="num best">([^<]*)</td>', head)
+    assert best == ["0.025", "0.003125", "0.0125",  # helical: nnmrac-online best of all three
+                    "0.0125", "0.001563", "0.00625"]  # main-unmatched-fast
+    assert "n/a (diverged at 4.5 s)" in head  # settled of the diverged flight: null
+    # the full Tracking table has both keys
+    track = text[text.index("<h3>Tracking</h3>"):]
+    track = track[:track.index("</table>")]
+    assert "<th>rmse_position_m</th><th>rmse_position_settled_m</th><th>settle_s</th>" in track
     # scenarios rendered readably, nested tables for the disturbance components
     assert "frequency_rad_s" in text and "Survey with d = sin(3t) &lt;N&gt;." in text
     # provenance

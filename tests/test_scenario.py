@@ -151,6 +151,15 @@ BAD = [
      "components"),
     ('duration = 1\n' + HEAD + 'plant = 3\n', "trajectory.plant", "yaw"),
     ('duration = 1\nplant = 3\n' + HEAD, "plant", "table"),
+    ('duration = 1\n' + HEAD + '[metrics]\nsettle_s = -1\n', "metrics.settle_s",
+     "finite number >= 0 [s], got -1"),
+    ('duration = 1\n' + HEAD + '[metrics]\nsettle_s = "x"\n', "metrics.settle_s",
+     "finite number >= 0 [s], got 'x'"),
+    ('duration = 1\n' + HEAD + '[metrics]\nsettle_s = inf\n', "metrics.settle_s", ">= 0"),
+    ('duration = 1\n' + HEAD + '[metrics]\nsettle_s = true\n', "metrics.settle_s", ">= 0"),
+    ('duration = 1\n' + HEAD + '[metrics]\nfoo = 1\n', "metrics.foo",
+     "unknown key; allowed keys: settle_s"),
+    ('duration = 1\nmetrics = 2\n' + HEAD, "metrics", "table"),
 ]
 
 
@@ -188,3 +197,22 @@ def test_direct_construction_defaults():
     assert (s.dt, s.position_rate_hz, s.attitude_rate_hz, s.log_rate_hz) == (
         0.001, 100.0, 200.0, 50.0)
     assert s.trajectory_spec == {"name": "helical"}
+
+
+def test_metrics_settle_s(tmp_path):
+    f = tmp_path / "settle.toml"
+    f.write_text('duration = 3.0\n[trajectory]\nname = "helical"\n[metrics]\nsettle_s = 2.0\n')
+    s = load_scenario(str(f))
+    assert s.settle_s == 2.0 and s.describe()["settle_s"] == 2.0
+    f.write_text('duration = 3.0\n[trajectory]\nname = "helical"\n[metrics]\nsettle_s = 0\n')
+    assert load_scenario(str(f)).settle_s == 0.0  # an integer is fine; 0: the whole flight
+    f.write_text('duration = 3.0\n[trajectory]\nname = "helical"\n[metrics]\n')
+    assert load_scenario(str(f)).settle_s == 5.0  # an empty table: the default
+    for name in SHIPPED:
+        sc = load_scenario(name)
+        assert sc.settle_s == 5.0 and sc.describe()["settle_s"] == 5.0
+    h = load_scenario("helical")
+    assert h.with_(settle_s=1.5).settle_s == 1.5
+    with pytest.raises(ScenarioError, match=r"'metrics.settle_s': must be a finite number >= 0"):
+        h.with_(settle_s=-0.1)
+    assert Scenario(name="h", trajectory=helical(), duration=1.0).settle_s == 5.0

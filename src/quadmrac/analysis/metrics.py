@@ -1,9 +1,10 @@
 """Scalar figures of merit of one flight, computed from its :class:`~quadmrac.sim.flightlog.FlightLog`.
 
 :func:`flight_metrics` returns a plain dict (floats, lists of floats, str, bool, None) with the
-keys below; :func:`save_metrics` writes it as JSON. Window: every metric covers the whole flown
-window, from the first log sample to the last one, ``[t[0], t[-1]]`` (``t[0] = 0`` for the
-flights ``simulate()`` makes). A diverged flight is cut at its divergence, so its metrics cover
+keys below; :func:`save_metrics` writes it as JSON. Window: every metric but
+``rmse_position_settled_m`` covers the whole flown window, from the first log sample to the
+last one, ``[t[0], t[-1]]`` (``t[0] = 0`` for the flights ``simulate()`` makes);
+``rmse_position_settled_m`` covers only the settled part of it, ``[t[0] + settle_s, t[-1]]``. A diverged flight is cut at its divergence, so its metrics cover
 ``[0, flown_s]``, not the requested duration. Integrals use the trapezoid rule over the log
 samples; "RMS" is the square root of the mean over the log samples (equally spaced samples
 make the two the same up to the end points). A value that cannot be computed (an empty log,
@@ -25,6 +26,12 @@ Identification
 Position tracking
     ``rmse_position_m`` [m]: sqrt(mean |e|^2), Euclidean, against ``pos_des``.
     ``rmse_xyz_m`` [m] (3): sqrt(mean e_x^2), ... per axis.
+    ``rmse_position_settled_m`` [m]: sqrt(mean |e|^2) over the log samples with
+    t >= t[0] + settle_s only (within 1e-9 s, so that a sample at settle_s counts despite
+    rounding), the take-off transient left out; NaN (``null``) if there is no such sample (a
+    flight shorter than settle_s, or one that diverged before it).
+    ``settle_s`` [s]: the settling time of that window, the scenario's ``[metrics] settle_s``
+    (default 5 s), carried by the log (``FlightLog.settle_s``).
     ``max_position_error_m`` [m]: max |e|.
     ``max_abs_error_xyz_m`` [m] (3): max |e_x|, max |e_y|, max |e_z|.
     ``rmse_model_following_m`` [m]: sqrt(mean |p - p_ref|^2) against ``pos_ref``, the output
@@ -85,7 +92,12 @@ METRIC_KEYS = (
     "peak_control_fraction",
     "saturation_fraction",
     "max_abs_error_xyz_m",
+    "rmse_position_settled_m",
+    "settle_s",
 )
+
+#: Tolerance [s] of the settled window's start t[0] + settle_s.
+SETTLE_TOL = 1e-9
 
 NAN = float("nan")
 
@@ -129,7 +141,8 @@ def attitude_error_vector(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
     return sign * qe[..., 1:]
 
 
-def flight_metrics(log: FlightLog, w_max: float | None = None) -> dict:
+def flight_metrics(log: FlightLog, w_max: float | None = None,
+                   settle_s: float | None = None) -> dict:
     """The figures of merit of one flight.
 
     Parameters
@@ -139,6 +152,9 @@ def flight_metrics(log: FlightLog, w_max: float | None = None) -> dict:
     w_max : float, optional
         Rated rotor speed [rad/s], the upper rotor limit of ``saturation_fraction``; default:
         the log's own (``log.w_max``, the flown vehicle's).
+    settle_s : float, optional
+        Settling time [s] of ``rmse_position_settled_m`` (a finite number >= 0); default: the
+        log's own (``log.settle_s``, the scenario's ``[metrics] settle_s``).
 
     Returns
     -------
@@ -150,6 +166,14 @@ def flight_metrics(log: FlightLog, w_max: float | None = None) -> dict:
         w_max = log.w_max
     if w_max is None or not np.isfinite(w_max):
         raise ValueError("flight_metrics: the log has no w_max; pass the rated rotor speed")
+    if settle_s is None:
+        settle_s = getattr(log, "settle_s", 5.0)
+    if isinstance(settle_s, bool) or not isinstance(settle_s, (int, float, np.integer,
+                                                               np.floating)) \
+            or not math.isfinite(settle_s) or settle_s < 0:
+        raise ValueError(f"flight_metrics: settle_s must be a finite number >= 0 [s], "
+                         f"got {settle_s!r}")
+    settle_s = float(settle_s)
     t = np.asarray(log.t, dtype=float).reshape(-1)
     n = t.shape[0]
     state = np.asarray(log.state, dtype=float).reshape(n, 13)
@@ -165,6 +189,7 @@ def flight_metrics(log: FlightLog, w_max: float | None = None) -> dict:
     e_norm = np.linalg.norm(e, axis=1)
     e_ref = np.linalg.norm(p - pos_ref, axis=1)
     elapsed = t - t[0] if n else t
+    settled = elapsed >= settle_s - SETTLE_TOL
     att = np.linalg.norm(attitude_error_vector(q_des, q), axis=1)
 
     peak = _max(np.abs(u))
@@ -200,6 +225,8 @@ def flight_metrics(log: FlightLog, w_max: float | None = None) -> dict:
         "peak_control_fraction": _fl(peak_fraction),
         "saturation_fraction": _f(np.mean(at_limit)) if n else NAN,
         "max_abs_error_xyz_m": _fl(_max(np.abs(e))),
+        "rmse_position_settled_m": _f(_rms(e_norm[settled])),
+        "settle_s": settle_s,
     }
 
 

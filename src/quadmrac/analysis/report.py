@@ -7,7 +7,7 @@ URIs, no script, no font, no external reference of any kind, and a Content-Secur
 refuse any request the page might still try. Every piece of text is HTML-escaped.
 
 Sections: summary (what was run and the headline table of rmse_position_m /
-rmse_model_following_m per scenario x controller), claims (verdicts of
+rmse_position_settled_m / rmse_model_following_m per scenario x controller), claims (verdicts of
 :func:`quadmrac.analysis.claims.evaluate_claims`, coloured), full metrics tables (one row per flight),
 figures with captions, scenario definitions (each ``Scenario.describe()`` dict) and
 provenance (software version, seed, command, date, machine, wall time).
@@ -36,7 +36,8 @@ CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 #: Metric columns of the full tables, by group (keys absent from every row are left out;
 #: keys of the rows not named here go to an "other" table, so nothing is dropped).
 METRIC_GROUPS = (
-    ("Tracking", ("rmse_position_m", "rmse_xyz_m", "max_position_error_m",
+    ("Tracking", ("rmse_position_m", "rmse_position_settled_m", "settle_s", "rmse_xyz_m",
+                  "max_position_error_m",
                   "max_abs_error_xyz_m", "rmse_model_following_m",
                   "max_model_following_error_m", "iae_position", "itae_position",
                   "rmse_attitude")),
@@ -154,16 +155,21 @@ def _summary(rows, claims, meta) -> str:
 
 def _headline(rows, scenarios, controllers) -> str:
     cell = {(str(r.get("scenario")), str(r.get("controller"))): r for r in rows}
-    keys = ("rmse_position_m", "rmse_model_following_m")
+    keys = ("rmse_position_m", "rmse_position_settled_m", "rmse_model_following_m")
+    settles = {_num(r.get("settle_s")) for r in rows if not _is_nan(r.get("settle_s"))}
+    window = (f"t &gt;= {_e(next(iter(settles)))} s" if len(settles) == 1
+              else "t &gt;= each flight's settle_s")
     out = ['<h3>Headline: RMS error [m] per scenario and controller</h3>',
-           '<p class="small">pos = rmse_position_m (against the desired trajectory), mf = '
-           "rmse_model_following_m (against the reference-model output, the error of the "
-           "paper's figs 25-26). Bold: the lowest pos and the lowest mf of the row, among "
-           "flights that did not diverge.</p>",
+           '<p class="small">pos = rmse_position_m (against the desired trajectory), settled = '
+           f"rmse_position_settled_m (the same over the settled part of the flight, {window}, "
+           "n/a if it flew less), mf = rmse_model_following_m (against the reference-model "
+           "output, the error of the paper's figs 25-26). Bold: the lowest pos, settled and "
+           "mf of the row, among flights that did not diverge.</p>",
            '<div class="scroll"><table class="headline" id="headline-table"><thead><tr>'
            '<th rowspan="2">scenario</th>']
-    out += [f'<th colspan="2">{_e(c)}</th>' for c in controllers]
-    out.append("</tr><tr>" + "<th>pos</th><th>mf</th>" * len(controllers) + "</tr></thead>")
+    out += [f'<th colspan="{len(keys)}">{_e(c)}</th>' for c in controllers]
+    out.append("</tr><tr>" + "<th>pos</th><th>settled</th><th>mf</th>" * len(controllers)
+               + "</tr></thead>")
     out.append("<tbody>")
     for sc in scenarios:
         best = {}

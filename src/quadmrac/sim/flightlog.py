@@ -17,7 +17,9 @@ Columns (n = number of log samples):
     adaptive     (n, k)   the controller's adaptive parameters, named by ``adaptive_names``
 
 ``max_control`` and ``w_max`` are the flown vehicle's limits (U at rated rotor speed, the rated
-speed itself). A diverged flight is cut at the divergence: its arrays end at the last finite sample and
+speed itself). ``settle_s`` [s] is the scenario's ``[metrics] settle_s``: the metric
+``rmse_position_settled_m`` covers t >= t[0] + settle_s.
+A diverged flight is cut at the divergence: its arrays end at the last finite sample and
 ``diverged``, ``diverged_time`` and ``diverged_reason`` say when and why.
 """
 
@@ -72,6 +74,7 @@ class FlightLog:
     diverged_time: float | None = None
     diverged_reason: str = ""
     wall_s: float = 0.0
+    settle_s: float = 5.0
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

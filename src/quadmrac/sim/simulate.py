@@ -155,6 +155,7 @@ def _finish(prep: dict, a: dict, n_filled: int, status: int, k_end: int, wall: f
         max_control=prep["params"].max_control, w_max=prep["params"].w_max, diverged=status != 0,
         diverged_time=(k_end * dt if status else None),
         diverged_reason=loop.DIVERGENCE_REASONS[status], wall_s=wall,
+        settle_s=prep["scenario"].settle_s,
     )
 
 

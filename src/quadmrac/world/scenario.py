@@ -40,6 +40,10 @@ A scenario file (all keys but ``[trajectory] name`` optional)::
     target = "force"                    # force (world, N) | torque (body, N m)
     axes = ["x", "y", "z"]
 
+    [metrics]                           # how the flight is scored; absent: the defaults
+    settle_s = 5.0                      # [s], finite, >= 0: rmse_position_settled_m covers
+                                        # t >= settle_s (the transient before it left out)
+
 Files are parsed with :mod:`tomllib` only. Every problem is a :class:`ScenarioError` whose one
 line names the file, the dotted field and what is allowed.
 """
@@ -62,7 +66,9 @@ from ..model.plant import N_STATE, hover_state
 from .trajectories import Trajectory, TrajectoryError, make_trajectory
 
 TOP_KEYS = ("name", "description", "duration", "seed", "initial_state", "trajectory", "plant",
-            "rates", "uncertainty", "disturbance")
+            "rates", "uncertainty", "disturbance", "metrics")
+METRICS_KEYS = ("settle_s",)
+SETTLE_S = 5.0  # [s], default of [metrics] settle_s
 RATE_KEYS = ("position_rate_hz", "attitude_rate_hz", "log_rate_hz")
 _SWITCHES = ("model", "drag", "ground_effect")
 PARAM_KEYS = tuple(f.name for f in fields(QuadrotorParams) if f.name not in _SWITCHES)
@@ -103,6 +109,7 @@ class Scenario:
     uncertainty: ParameterSchedule | None = None
     disturbance: Disturbance | None = None
     seed: int = 0
+    settle_s: float = SETTLE_S  # [s]: rmse_position_settled_m covers t >= settle_s
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -160,6 +167,11 @@ class Scenario:
                 or self.seed < 0:
             fail("seed", f"must be an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
+
+        settle = self.settle_s
+        if not _is_number(settle) or not math.isfinite(settle) or settle < 0:
+            fail("metrics.settle_s", f"must be a finite number >= 0 [s], got {settle!r}")
+        object.__setattr__(self, "settle_s", float(settle))
 
         x0 = self.initial_state
         if x0 is None:
@@ -224,7 +236,7 @@ class Scenario:
             "log_rate_hz": self.log_rate_hz, "initial_state": list(self.initial_state),
             "uncertainty": self.uncertainty.describe() if self.uncertainty else None,
             "disturbance": self.disturbance.describe() if self.disturbance else None,
-            "seed": self.seed,
+            "seed": self.seed, "settle_s": self.settle_s,
         }
 
 
@@ -294,6 +306,8 @@ def _from_table(src: str, data: dict, default_name: str, source: str) -> Scenari
     params, dt = _plant(src, data.get("plant", {}))
     rates = data.get("rates", {})
     _check_keys(src, "rates", rates, RATE_KEYS)
+    metrics = data.get("metrics", {})
+    _check_keys(src, "metrics", metrics, METRICS_KEYS)
     uncertainty = disturbance = None
     try:
         if "uncertainty" in data:
@@ -311,7 +325,8 @@ def _from_table(src: str, data: dict, default_name: str, source: str) -> Scenari
         name=data.get("name", default_name), description=data.get("description", ""),
         trajectory=traj, trajectory_spec=spec, duration=data.get("duration"), params=params,
         dt=dt, **rates, initial_state=data.get("initial_state"), uncertainty=uncertainty,
-        disturbance=disturbance, seed=data.get("seed", 0), source=source,
+        disturbance=disturbance, seed=data.get("seed", 0),
+        settle_s=metrics.get("settle_s", SETTLE_S), source=source,
     )
 
 
