@@ -28,7 +28,7 @@ def test_fly_writes_metrics_log_and_figures(tmp_path):
     r = run("fly", "--scenario", "helical", "--controller", "mrac", "--out", str(out),
             "--duration", "6")
     assert r.returncode == 0, r.stderr
-    assert "helical / mrac: completed" in r.stdout
+    assert "helical / mrac (tuned): completed" in r.stdout
     m = json.loads((out / "metrics.json").read_text())
     assert METRIC_KEYS <= set(m)
     assert m["scenario"] == "helical" and m["controller"] == "mrac" and m["duration_s"] == 6.0

@@ -97,7 +97,7 @@ def test_fly_with_corrupt_weights_exits_2(tmp_path):
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-c", "from quadmrac.cli import main; main()", "fly",
                         "--scenario", "helical", "--controller", "nnmrac-online", "--out",
-                        str(out), "--weights", str(tmp_path / "w")],
+                        str(out), "--weights", str(tmp_path / "w"), "--profile", "paper"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "position_ffnn.npz" in r.stderr

@@ -46,12 +46,16 @@ def info(as_json: bool, model: str) -> None:
 @click.option("--no-figures", is_flag=True, help="Skip the figures (faster).")
 @click.option("--weights", type=click.Path(), default=None,
               help="Folder of trained networks for the nnmrac-* stacks (default: shipped).")
-def fly(scenario, controller, out, duration, seed, no_figures, weights) -> None:
+@click.option("--profile", type=click.Choice(["paper", "tuned"]), default="tuned",
+              show_default=True,
+              help="paper: the laws and numbers as printed; tuned: the same architecture "
+                   "designed to track (docs/paper-map.md).")
+def fly(scenario, controller, out, duration, seed, no_figures, weights, profile) -> None:
     """Fly one scenario with one controller; write metrics.json, flight.csv and figures."""
     from .fly import fly as run, summary
 
     m = run(scenario, controller, out, duration=duration, seed=seed, figures=not no_figures,
-            weights=weights)
+            weights=weights, profile=profile)
     click.echo(summary(m))
     click.echo(f"  wrote {out}/metrics.json, {out}/flight.csv" + ("" if no_figures else f", {out}/figures/"))
 
@@ -134,11 +138,12 @@ def scenarios() -> None:
 
 @cli.command()
 def controllers() -> None:
-    """List the controller stacks."""
-    from .control.stacks import STACKS
+    """List the controller stacks of each profile."""
+    from .control.stacks import PROFILES, STACKS_BY_PROFILE
 
-    for name, info in STACKS.items():
-        click.echo(f"{name:<16} {info.description}")
+    for profile in PROFILES:
+        for name, info in STACKS_BY_PROFILE[profile].items():
+            click.echo(f"{name:<24} {profile:<6} {info.description}")
 
 
 def main(argv=None) -> None:

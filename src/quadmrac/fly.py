@@ -18,9 +18,9 @@ from .sim.simulate import simulate
 
 
 def prepare(scenario: str, controller: str, duration: float | None = None,
-            seed: int | None = None, weights=None):
+            seed: int | None = None, weights=None, profile: str = "tuned"):
     """Load and check everything a flight needs before anything is written."""
-    info = get_stack(controller)
+    info = get_stack(controller, profile)
     nets = None
     if info.neural:
         from .learning.loader import load_weights
@@ -49,11 +49,12 @@ def write_outputs(log: FlightLog, metrics: dict, out: Path, figures: bool = True
 
 
 def fly(scenario: str, controller: str, out, duration: float | None = None,
-        seed: int | None = None, figures: bool = True, weights=None) -> dict:
+        seed: int | None = None, figures: bool = True, weights=None,
+        profile: str = "tuned") -> dict:
     """Fly and write ``out``/{metrics.json, flight.csv, figures/}; returns the metrics."""
-    sc, nets = prepare(scenario, controller, duration, seed, weights)
+    sc, nets = prepare(scenario, controller, duration, seed, weights, profile)
     out = check_output_dir(out, "metrics.json")
-    log = simulate(sc, controller, weights=nets)
+    log = simulate(sc, controller, weights=nets, profile=profile)
     metrics = flight_metrics(log, sc.params.w_max)
     tmp = new_output_dir(out)
     try:
@@ -69,7 +70,7 @@ def summary(m: dict) -> str:
     status = (f"DIVERGED at {m['diverged_time_s']:.2f} s: {m['diverged_reason']}"
               if m["diverged"] else "completed")
     return "\n".join([
-        f"{m['scenario']} / {m['controller']}: {status}, {m['flown_s']:.1f} s flown in "
+        f"{m['scenario']} / {m['controller']} ({m['profile']}): {status}, {m['flown_s']:.1f} s flown in "
         f"{m['wall_s']:.2f} s wall",
         f"  position RMSE {m['rmse_position_m']:.4f} m (vs desired), "
         f"{m['rmse_model_following_m']:.4f} m (vs reference model), max {m['max_position_error_m']:.4f} m",

@@ -16,7 +16,8 @@ Notation: e(t) = p(t) - p_des(t) is the position error against the desired traje
 rotors really produce).
 
 Identification
-    ``scenario``, ``controller`` (str): from the log.
+    ``scenario``, ``controller``, ``profile`` (str): from the log (``profile``: "paper",
+    "tuned", or "" for a stack built by hand).
     ``diverged`` (bool), ``diverged_reason`` (str, "" if none), ``diverged_time_s``
     (float [s] or None): whether, why and when the flight diverged.
     ``duration_s`` [s]: the requested flight duration.
@@ -72,6 +73,7 @@ from ..sim.flightlog import FlightLog
 METRIC_KEYS = (
     "scenario",
     "controller",
+    "profile",
     "diverged",
     "diverged_reason",
     "diverged_time_s",
@@ -205,6 +207,7 @@ def flight_metrics(log: FlightLog, w_max: float | None = None,
     return {
         "scenario": str(log.scenario),
         "controller": str(log.controller),
+        "profile": str(getattr(log, "profile", "") or ""),
         "diverged": bool(log.diverged),
         "diverged_reason": str(log.diverged_reason or ""),
         "diverged_time_s": None if log.diverged_time is None else _f(log.diverged_time),

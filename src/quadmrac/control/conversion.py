@@ -43,14 +43,20 @@ _TAN_MAX_TILT = float(np.tan(MAX_TILT_RAD))
 @njit(cache=True)
 def convert(uv, yaw, z, p, q_out):
     """U1 from eq. 44 and q_d (written to ``q_out``) for virtual inputs ``uv`` at altitude z."""
+    return convert_limited(uv, yaw, z, p, q_out, _TAN_MAX_TILT)
+
+
+@njit(cache=True)
+def convert_limited(uv, yaw, z, p, q_out, tan_max_tilt):
+    """:func:`convert` with the tilt limit given as tan(max tilt) (the tuned profile's)."""
     mg = p[P_M] * p[P_G]
     fx, fy = uv[0], uv[1]
     fz = uv[2] + mg
     if not (fz > MIN_THRUST_FRACTION * mg):
         fz = MIN_THRUST_FRACTION * mg
     horizontal = np.sqrt(fx * fx + fy * fy)
-    if horizontal > _TAN_MAX_TILT * fz:
-        scale = _TAN_MAX_TILT * fz / horizontal
+    if horizontal > tan_max_tilt * fz:
+        scale = tan_max_tilt * fz / horizontal
         fx *= scale
         fy *= scale
     norm = np.sqrt(fx * fx + fy * fy + fz * fz)

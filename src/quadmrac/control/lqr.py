@@ -17,10 +17,11 @@ import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_are
 
-from ..model.params import QuadrotorParams
+from ..model.params import P_CDX, P_M, QuadrotorParams
 from . import mrac
-from .conversion import body_moments, convert
-from .law import CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_P, REF_V, REF_YAW, Law, LawSpec, make_law
+from .conversion import body_moments, convert, convert_limited
+from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_A, REF_J, REF_P, REF_V, REF_YAW,
+                  Law, LawSpec, make_law)
 
 
 def axis_gain(b: float, q: float = 1.0, r: float = 1.0) -> np.ndarray:
@@ -112,3 +113,50 @@ POSITION = LawSpec("lqr", 0, OUT_ATTITUDE, build_position, position_tick,
 ATTITUDE = LawSpec("lqr-att", 10, OUT_MOMENTS, build_attitude, attitude_tick,
                    ("ref_q1", "ref_q2", "ref_q3"), mrac.log_reference,
                    "LQR attitude law (eq. 66-69), Q = I, R = 1")
+
+
+# ----- tuned profile (control/tuned.py) ------------------------------------------------------
+@njit(cache=True)
+def position_tick_tuned(law, x, ref, out):
+    """u = m a_d + Cd v_d + k1 (p_d - p) + k2 (v_d - v) per axis (feedforward + the gains
+    matched to the tuned position model), conversion with the tuned tilt limit; the tuned
+    reference model runs on the shaped command for the log."""
+    cfg, st, uv = law.cfg, law.state, law.work
+    o = mrac.N_AX_CFG
+    p = cfg[o:o + 21]
+    c_v, c_a, c_j, tan_tilt = cfg[o + 21], cfg[o + 22], cfg[o + 23], cfg[o + 24]
+    for i in range(3):
+        c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
+        si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
+        st[mrac.N_AX_STATE + i] = si[mrac.S_XM]
+        pd, vd, ad = ref[REF_P + i], ref[REF_V + i], ref[REF_A + i]
+        uv[i] = (p[P_M] * ad + p[P_CDX + i] * vd + c[mrac.C_KX] * (pd - x[i])
+                 + c[mrac.C_KX + 1] * (vd - x[3 + i]))
+        mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2],
+                            pd + c_v * vd + c_a * ad + c_j * ref[REF_J + i])
+    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], p, out[CMD_QD:CMD_QD + 4], tan_tilt)
+    out[CMD_WD:CMD_WD + 3] = 0.0
+
+
+def build_position_tuned(params, dt, x0, networks=None) -> Law:
+    from . import tuned
+
+    x0 = np.asarray(x0, dtype=float)
+    return make_law(POSITION_TUNED.id, OUT_ATTITUDE, tuned.level_cfg(params, dt, "position"),
+                    mrac.level_state(mrac.axis_initial_state, x0[:3]), work_size=3)
+
+
+def build_attitude_tuned(params, dt, x0, networks=None) -> Law:
+    from . import tuned
+
+    return make_law(ATTITUDE.id, OUT_MOMENTS, tuned.level_cfg(params, dt, "attitude"),
+                    mrac.level_state(mrac.axis_initial_state, mrac.initial_quaternion(x0)[1:4]),
+                    work_size=13)
+
+
+POSITION_TUNED = LawSpec("lqr", 4, OUT_ATTITUDE, build_position_tuned, position_tick_tuned,
+                         ("ref_x", "ref_y", "ref_z"), mrac.log_reference,
+                         "PD + feedforward (m a_d + Cd v_d), gains matched to a 6 rad/s model")
+ATTITUDE_TUNED = LawSpec("lqr-att", 10, OUT_MOMENTS, build_attitude_tuned, attitude_tick,
+                         ("ref_q1", "ref_q2", "ref_q3"), mrac.log_reference,
+                         "PD on q1, q2, q3, gains matched to a 40 rad/s model")

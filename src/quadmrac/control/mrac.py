@@ -33,8 +33,8 @@ import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_lyapunov
 
-from .conversion import body_moments, convert
-from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_P, REF_YAW, Law,
+from .conversion import body_moments, convert, convert_limited
+from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_A, REF_J, REF_P, REF_V, REF_YAW, Law,
                   LawSpec, axis_names, make_law)
 from .reference import ReferenceModel
 
@@ -257,3 +257,45 @@ ATTITUDE = LawSpec(
     "mrac-att", 11, OUT_MOMENTS, build_attitude, attitude_tick,
     ("ref_q1", "ref_q2", "ref_q3") + axis_names(("q1", "q2", "q3"), ADAPTIVE_NAMES), log_levels,
     "conventional MRAC (eq. 31-41, eq. 53) on q1, q2, q3, LQR k_x, projection box")
+
+
+# ----- tuned profile (control/tuned.py): shaped reference input, matched gains, tilt limit ---
+@njit(cache=True)
+def position_tick_tuned(law, x, ref, out):
+    """MRAC on x, y, z driven by the shaped command r = p_d + (2 zeta / wn) v_d + a_d / wn^2
+    (its reference-model output is then the path; taken half a tick ahead, see
+    tuned.shaping), conversion with the tuned tilt limit."""
+    cfg, st, uv = law.cfg, law.state, law.work
+    c_v, c_a, c_j = cfg[N_AX_CFG + 21], cfg[N_AX_CFG + 22], cfg[N_AX_CFG + 23]
+    tan_tilt = cfg[N_AX_CFG + 24]
+    for i in range(3):
+        si = st[N_STATE * i:N_STATE * (i + 1)]
+        st[N_AX_STATE + i] = si[S_XM]
+        r = ref[REF_P + i] + c_v * ref[REF_V + i] + c_a * ref[REF_A + i] + c_j * ref[REF_J + i]
+        uv[i] = mrac_axis(cfg[N_CFG * i:N_CFG * (i + 1)], si, x[i], x[3 + i], r, True)
+    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], cfg[N_AX_CFG:N_AX_CFG + 21],
+                                  out[CMD_QD:CMD_QD + 4], tan_tilt)
+    out[CMD_WD:CMD_WD + 3] = 0.0
+
+
+def build_position_tuned(params, dt, x0, networks=None) -> Law:
+    from . import tuned
+
+    x0 = np.asarray(x0, dtype=float)
+    return make_law(POSITION_TUNED.id, OUT_ATTITUDE, tuned.level_cfg(params, dt, "position"),
+                    level_state(axis_initial_state, x0[:3]), work_size=3)
+
+
+def build_attitude_tuned(params, dt, x0, networks=None) -> Law:
+    from . import tuned
+
+    return make_law(ATTITUDE.id, OUT_MOMENTS, tuned.level_cfg(params, dt, "attitude"),
+                    level_state(axis_initial_state, initial_quaternion(x0)[1:4]), work_size=13)
+
+
+POSITION_TUNED = LawSpec(
+    "mrac", 3, OUT_ATTITUDE, build_position_tuned, position_tick_tuned, POSITION.log_names,
+    log_levels, "MRAC on x, y, z, tuned: shaped command, gains matched to a 6 rad/s model")
+ATTITUDE_TUNED = LawSpec(
+    "mrac-att", 11, OUT_MOMENTS, build_attitude_tuned, attitude_tick, ATTITUDE.log_names,
+    log_levels, "MRAC on q1, q2, q3, tuned: gains matched to a 40 rad/s model")

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from . import lqr, mrac, nnmrac, rnnstr
+from . import lqr, mrac, nnmrac, rnnstr, se3
 from .law import OUT_ATTITUDE, LawSpec
 
 
@@ -32,6 +32,7 @@ class Stack:
     position: LawSpec
     attitude: LawSpec | None = None
     description: str = ""
+    profile: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.position, LawSpec):
@@ -58,22 +59,39 @@ class Stack:
         return all(BUILTIN_LAWS.get(law.id) is law.tick for law in self.laws)
 
 
+PROFILES = ("paper", "tuned")
+
+# The field's baseline (not the paper's): RotorPy's SE(3) law with full feedforward; yaw gains
+# lowered for this vehicle's yaw authority (0.25 N m at rated speed: with RotorPy's 544 / 46.64
+# a 3 deg yaw error saturates the yaw moment and the vehicle flips under sin(3t) N). The same
+# law in both profiles (docs/se3.md).
+SE3 = se3.spec(se3.Se3Gains(kr=(544.0, 544.0, 100.0), kw=(46.64, 46.64, 20.0)), "se3",
+               "geometric SE(3) tracking (Lee et al. 2010, RotorPy's SE3Control), full "
+               "feedforward, yaw gains 100 / 20 for Table 1's yaw authority")
+
 _TABLE = (
     Stack("lqr", lqr.POSITION, lqr.ATTITUDE,
-          "LQR position and attitude laws (eq. 56-69), Q = I, R = 1"),
+          "LQR position and attitude laws (eq. 56-69), Q = I, R = 1", "paper"),
     Stack("mrac", mrac.POSITION, mrac.ATTITUDE,
-          "conventional MRAC (eq. 31-41) on x, y, z and q1, q2, q3, LQR k_x"),
+          "conventional MRAC (eq. 31-41) on x, y, z and q1, q2, q3, LQR k_x", "paper"),
     Stack("nnmrac-offline", nnmrac.OFFLINE, rnnstr.ATTITUDE,
-          "FFNN-MRAC position (offline-trained, frozen) + RNN-STR attitude"),
+          "FFNN-MRAC position (offline-trained, frozen) + RNN-STR attitude", "paper"),
     Stack("nnmrac-online", nnmrac.ONLINE, rnnstr.ATTITUDE,
-          "FFNN-MRAC position updated online (eq. 54-55) + RNN-STR attitude"),
+          "FFNN-MRAC position updated online (eq. 54-55) + RNN-STR attitude", "paper"),
     # ablations (not in the paper's matrix): which half of a neural stack makes the difference
     Stack("nnmrac-online+mrac-att", nnmrac.ONLINE, mrac.ATTITUDE,
-          "ablation: online FFNN-MRAC position + MRAC attitude"),
+          "ablation: online FFNN-MRAC position + MRAC attitude", "paper"),
     Stack("mrac+rnnstr-att", mrac.POSITION, rnnstr.ATTITUDE,
-          "ablation: MRAC position + RNN-STR attitude"),
-)
-STACKS = {s.name: s for s in _TABLE}
+          "ablation: MRAC position + RNN-STR attitude", "paper"),
+    # the tuned profile (control/tuned.py): the same architecture, designed to track
+    Stack("lqr", lqr.POSITION_TUNED, lqr.ATTITUDE_TUNED,
+          "PD + feedforward position, PD attitude, gains matched to 6 / 40 rad/s", "tuned"),
+    Stack("mrac", mrac.POSITION_TUNED, mrac.ATTITUDE_TUNED,
+          "MRAC, shaped command, gains matched to 6 / 40 rad/s models, 60 deg tilt", "tuned"),
+) + tuple(Stack(name, law, None, law.description, prof) for prof in PROFILES
+          for name, law in (("se3", SE3), ("se3-rotorpy", se3.SE3_ROTORPY)))
+STACKS_BY_PROFILE = {prof: {s.name: s for s in _TABLE if s.profile == prof} for prof in PROFILES}
+STACKS = STACKS_BY_PROFILE["paper"]
 
 # id -> tick of every law the dispatchers below know (ids are unique per tick function)
 BUILTIN_LAWS = {}
@@ -87,14 +105,25 @@ class UnknownControllerError(ValueError):
     pass
 
 
-def get_stack(controller) -> Stack:
-    """The :class:`Stack` named ``controller`` (or ``controller`` itself if it is a Stack)."""
+def get_stack(controller, profile: str = "paper") -> Stack:
+    """The :class:`Stack` named ``controller`` in ``profile`` (or ``controller`` itself if it
+    is a Stack)."""
     if isinstance(controller, Stack):
         return controller
-    if controller not in STACKS:
+    if profile not in STACKS_BY_PROFILE:
         raise UnknownControllerError(
-            f"unknown controller '{controller}': allowed are {', '.join(STACKS)}")
-    return STACKS[controller]
+            f"unknown profile '{profile}': allowed are {', '.join(PROFILES)}")
+    table = STACKS_BY_PROFILE[profile]
+    if controller not in table:
+        everywhere = sorted({s.name for s in _TABLE})
+        if controller in everywhere:
+            have = [p for p in PROFILES if controller in STACKS_BY_PROFILE[p]]
+            raise UnknownControllerError(
+                f"controller '{controller}' has no '{profile}' profile yet (it has: "
+                f"{', '.join(have)}); in '{profile}' allowed are {', '.join(table)}")
+        raise UnknownControllerError(
+            f"unknown controller '{controller}': allowed are {', '.join(everywhere)}")
+    return table[controller]
 
 
 # ----- the compiled dispatchers: one branch per law id -----------------------------------------
@@ -106,6 +135,12 @@ def position_tick(law, x, ref, out):
         mrac.position_tick(law, x, ref, out)
     elif law.id == 2:
         nnmrac.position_tick(law, x, ref, out)
+    elif law.id == 3:
+        mrac.position_tick_tuned(law, x, ref, out)
+    elif law.id == 4:
+        lqr.position_tick_tuned(law, x, ref, out)
+    elif law.id == se3.SE3_ID:
+        se3.tick(law, x, ref, out)
 
 
 @njit(cache=True)
@@ -120,12 +155,14 @@ def attitude_tick(law, x, cmd, out):
 
 @njit(cache=True)
 def position_log(law, row):
-    if law.id == 0:
+    if law.id == 0 or law.id == 4:
         mrac.log_reference(law, row)
-    elif law.id == 1:
+    elif law.id == 1 or law.id == 3:
         mrac.log_levels(law, row)
     elif law.id == 2:
         nnmrac.log_into(law, row)
+    elif law.id == se3.SE3_ID:
+        se3.log_into(law, row)
 
 
 @njit(cache=True)

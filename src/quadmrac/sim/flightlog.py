@@ -75,6 +75,7 @@ class FlightLog:
     diverged_reason: str = ""
     wall_s: float = 0.0
     settle_s: float = 5.0
+    profile: str = ""
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

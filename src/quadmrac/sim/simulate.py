@@ -66,9 +66,9 @@ def _check_size(n_pos: int, n_log: int, stack: Stack, duration: float) -> None:
             "(QUADMRAC_MAX_FLIGHT_BYTES); fly shorter or log at a lower rate")
 
 
-def _prepare(scenario, controller, duration, weights) -> dict:
+def _prepare(scenario, controller, duration, weights, profile: str = "paper") -> dict:
     """Everything one flight needs, as arrays and integers (nothing is flown here)."""
-    stack = get_stack(controller)
+    stack = get_stack(controller, profile)
     duration = _duration(scenario, duration)
     dt = float(scenario.dt)
     params: QuadrotorParams = scenario.params
@@ -155,11 +155,12 @@ def _finish(prep: dict, a: dict, n_filled: int, status: int, k_end: int, wall: f
         max_control=prep["params"].max_control, w_max=prep["params"].w_max, diverged=status != 0,
         diverged_time=(k_end * dt if status else None),
         diverged_reason=loop.DIVERGENCE_REASONS[status], wall_s=wall,
-        settle_s=prep["scenario"].settle_s,
+        settle_s=prep["scenario"].settle_s, profile=stack.profile,
     )
 
 
-def simulate(scenario, controller, duration: float | None = None, weights=None) -> FlightLog:
+def simulate(scenario, controller, duration: float | None = None, weights=None,
+             profile: str = "paper") -> FlightLog:
     """Fly one scenario with one controller stack.
 
     Parameters
@@ -177,6 +178,10 @@ def simulate(scenario, controller, duration: float | None = None, weights=None) 
         Neural stacks only: a folder of trained networks or the dict of
         :func:`quadmrac.learning.loader.load_weights`; default: the networks shipped in the
         package.
+    profile : {"paper", "tuned"}
+        Which design of the named stack: ``"paper"`` the paper's laws and numbers as printed
+        (the reproduction record), ``"tuned"`` the same architecture designed to track
+        (:mod:`quadmrac.control.tuned`). Ignored when ``controller`` is a Stack.
 
     Returns
     -------
@@ -184,7 +189,7 @@ def simulate(scenario, controller, duration: float | None = None, weights=None) 
         The log at the scenario's log rate; a diverged flight is cut at its divergence and
         says when and why (``diverged_time``, ``diverged_reason``).
     """
-    prep = _prepare(scenario, controller, duration, weights)
+    prep = _prepare(scenario, controller, duration, weights, profile)
     wall0 = time.perf_counter()
     n_filled, status, k_end = _fly_one(prep)
     return _finish(prep, prep["arrays"], n_filled, status, k_end, time.perf_counter() - wall0)
@@ -206,7 +211,7 @@ def _stack_laws(laws) -> dict:
 
 
 def simulate_batch(scenarios, controller, duration: float | None = None,
-                   weights=None) -> list[FlightLog]:
+                   weights=None, profile: str = "paper") -> list[FlightLog]:
     """Fly many vehicles in one call, in parallel threads over the cores.
 
     Parameters
@@ -216,7 +221,7 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
         trajectories), all with the same time step, rates and duration.
     controller : str or Stack
         The same controller stack for every vehicle.
-    duration, weights
+    duration, weights, profile
         As for :func:`simulate`.
 
     Returns
@@ -226,7 +231,7 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
     """
     if not scenarios:
         raise ValueError("simulate_batch needs at least one scenario")
-    stack = get_stack(controller)
+    stack = get_stack(controller, profile)
     weights = _networks(stack, weights)
     preps = [_prepare(sc, stack, duration, weights) for sc in scenarios]
     first = preps[0]

@@ -1,0 +1,104 @@
+"""The ``tuned`` profile: the paper's architecture, designed to track (issue 10).
+
+Same cascade as the paper (reference model -> adaptive position law -> conversion -> attitude
+law -> allocation); what changes is every number the paper left slow or mismatched. The
+derivations (docs/paper-map.md, "The tuned profile"):
+
+1. **Shaped reference input.** The eq. 38 model driven by the raw path lags it (0.99 m RMS on
+   the helix). Driving it with r = p_d + (2 zeta / wn) v_d + a_d / wn^2 makes the path itself a
+   solution of the model (x_m'' + 2 zeta wn x_m' + wn^2 x_m = wn^2 r holds for x_m = p_d), so
+   perfect model following is perfect tracking.
+2. **Bandwidth separation.** Position model wn_p = 6 rad/s, zeta 0.9 (a 1 N force at 3 rad/s
+   then moves a PD loop by about 5 cm: |wn^2 - w^2 + 2 j zeta wn w| = 42 s^-2, F/m = 2.14);
+   attitude model wn_a = 40 rad/s, zeta 0.9: 6.7 x the position bandwidth, 6.3 x below the
+   200 Hz attitude rate's Nyquist frequency (628 rad/s).
+3. **Gains matched to the reference models.** Per translational axis m s'' = u - Cd s': the
+   law u = k1 (r - s) - k2 s' equals the model for k1 = m wn^2, k2 = 2 zeta wn m - Cd. Per
+   attitude axis (eq. 27) q'' = V / (2 J) - (Ca / J) q': k1 = 2 J wn^2, k2 = 2 (2 zeta wn J - Ca).
+   The adaptive parameters then start at their ideal nominal values (0) and adapt only to
+   what really differs.
+4. **Tilt limit from the thrust margin**: the vertical thrust must hold the weight with the
+   total at most ``THRUST_FRACTION`` of the rotors' maximum (eq. 18 at rated speed, 13.07 N):
+   cos(tilt) >= m g / (0.8 U1_max) gives 64 deg for Table 1, capped at ``MAX_TILT_DEG`` = 60.
+5. **Adaptation sized to the scenarios.** Bounds: the matched case doubles J (k_r up to
+   +1.5 k1 on attitude) and grows Cd to 13 Cd0 over the 124 s survey (theta_sdot down to
+   -12 Cd0 = -2.4 N s/m); the unmatched cases add 1 N per axis (theta_1 up to 3 N with margin).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from . import mrac
+from .reference import ReferenceModel
+
+POSITION_MODEL = ReferenceModel(wn=6.0, zeta=0.9)
+ATTITUDE_MODEL = ReferenceModel(wn=40.0, zeta=0.9)
+THRUST_FRACTION = 0.8
+MAX_TILT_DEG = 60.0
+
+# adaptation rates and projection bounds (units of mrac.MracGains)
+POSITION_GAINS = mrac.MracGains(20.0, (20.0, 200.0), (-1.0, 20.0), (3.0, 3.0))
+ATTITUDE_GAINS_FACTOR = 1.5  # k_r bounds [-0.5 k1, 1.5 k1] on attitude
+
+
+def position_gain(params, axis: int) -> tuple[float, float]:
+    wn, z = POSITION_MODEL.wn, POSITION_MODEL.zeta
+    cd = (params.Cdx, params.Cdy, params.Cdz)[axis]
+    return params.m * wn * wn, 2.0 * z * wn * params.m - cd
+
+
+def attitude_gain(params, axis: int) -> tuple[float, float]:
+    wn, z = ATTITUDE_MODEL.wn, ATTITUDE_MODEL.zeta
+    j = (params.Jxx, params.Jyy, params.Jzz)[axis]
+    ca = (params.Cap, params.Caq, params.Car)[axis]
+    return 2.0 * j * wn * wn, 2.0 * (2.0 * z * wn * j - ca)
+
+
+def max_tilt_rad(params) -> float:
+    """Largest tilt at which THRUST_FRACTION of the maximum thrust still holds the weight."""
+    c = params.m * params.g / (THRUST_FRACTION * float(params.max_control[0]))
+    return math.radians(min(MAX_TILT_DEG, math.degrees(math.acos(min(c, 1.0)))))
+
+
+def attitude_gains(params, axis: int) -> mrac.MracGains:
+    k1, k2 = attitude_gain(params, axis)
+    return mrac.MracGains(2000.0, (20.0, 20.0), (-0.5 * k1, ATTITUDE_GAINS_FACTOR * k1),
+                          (abs(k2) + 0.5, 0.2))
+
+
+@lru_cache(maxsize=64)
+def _level(params, h: float, level: str) -> np.ndarray:
+    if level == "position":
+        parts = [mrac.axis_config(position_gain(params, i), POSITION_MODEL, POSITION_GAINS, h)
+                 for i in range(3)]
+    else:
+        parts = [mrac.axis_config(attitude_gain(params, i), ATTITUDE_MODEL,
+                                  attitude_gains(params, i), h) for i in range(3)]
+    cfg = np.concatenate(parts)
+    cfg.flags.writeable = False
+    return cfg
+
+
+def shaping(h: float) -> tuple[float, float, float]:
+    """Coefficients (c_v, c_a, c_j) of r = p_d + c_v v_d + c_a a_d + c_j j_d at a tick.
+
+    The continuous shaping is r = p_d + (2 zeta / wn) v_d + a_d / wn^2. The discretised model
+    holds r over the tick (zero-order hold), which lags by half a tick (5 mm at 1 m/s and
+    100 Hz); the command is therefore taken half a tick ahead, r(t + h/2) ~ r(t) + h/2 r'(t),
+    with r' = v_d + (2 zeta / wn) a_d + j_d / wn^2: that is what the jerk is used for."""
+    wn, z = POSITION_MODEL.wn, POSITION_MODEL.zeta
+    c_v, c_a = 2.0 * z / wn, 1.0 / (wn * wn)
+    return c_v + 0.5 * h, c_a + 0.5 * h * c_v, 0.5 * h * c_a
+
+
+def level_cfg(params, h: float, level: str) -> np.ndarray:
+    """cfg of a tuned law: three axis configurations, the nominal parameters, and (position)
+    [c_v, c_a, c_j, tan(max tilt)] for the shaped command and the tilt limit."""
+    base = [_level(params, float(h), level), params.to_array()]
+    if level == "position":
+        base.append([*shaping(float(h)), math.tan(max_tilt_rad(params))])
+    return np.concatenate(base)

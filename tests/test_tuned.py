@@ -1,0 +1,93 @@
+"""The tuned profile (issue 10): its design numbers, and that it tracks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmrac import QuadrotorParams, load_scenario, simulate
+from quadmrac.control import tuned
+from quadmrac.control.stacks import STACKS_BY_PROFILE, UnknownControllerError, get_stack
+from quadmrac.world.trajectories import helical
+
+P = QuadrotorParams()
+
+
+def test_tilt_limit_from_the_thrust_margin():
+    # cos(tilt) = m g / (0.8 * 13.07 N) = 0.439 -> 63.9 deg, capped at 60 deg
+    c = P.m * P.g / (0.8 * P.max_control[0])
+    assert np.degrees(np.arccos(c)) == pytest.approx(63.96, abs=0.01)
+    assert np.degrees(tuned.max_tilt_rad(P)) == pytest.approx(60.0)
+    heavy = P.with_(m=1.0)  # cos = 9.81 / 10.46: 20.3 deg
+    assert np.degrees(tuned.max_tilt_rad(heavy)) == pytest.approx(20.27, abs=0.01)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_gains_put_the_nominal_loop_on_the_reference_model(axis):
+    """m s'' = u - Cd s' with u = k1 (r - s) - k2 s' has the reference model's poles."""
+    k1, k2 = tuned.position_gain(P, axis)
+    cd = (P.Cdx, P.Cdy, P.Cdz)[axis]
+    closed = np.roots([P.m, k2 + cd, k1])
+    wn, z = tuned.POSITION_MODEL.wn, tuned.POSITION_MODEL.zeta
+    assert np.allclose(sorted(closed, key=np.imag), sorted(np.roots([1, 2 * z * wn, wn * wn]),
+                                                            key=np.imag), atol=1e-12)
+    # attitude, eq. 27: q'' = V / (2 J) - (Ca / J) q'
+    k1, k2 = tuned.attitude_gain(P, axis)
+    j, ca = (P.Jxx, P.Jyy, P.Jzz)[axis], (P.Cap, P.Caq, P.Car)[axis]
+    closed = np.roots([1.0, k2 / (2 * j) + ca / j, k1 / (2 * j)])
+    wn, z = tuned.ATTITUDE_MODEL.wn, tuned.ATTITUDE_MODEL.zeta
+    assert np.allclose(np.sort_complex(closed), np.sort_complex(np.roots([1, 2 * z * wn, wn * wn])),
+                       atol=1e-9)
+    assert tuned.ATTITUDE_MODEL.wn / tuned.POSITION_MODEL.wn > 5  # bandwidth separation
+
+
+def test_shaped_command_makes_the_path_the_reference_output():
+    """x_m'' + 2 zeta wn x_m' + wn^2 x_m = wn^2 r holds for x_m = p_d when r is shaped; the
+    exact ZOH model at 100 Hz (command half a tick ahead) then follows the helix to 0.1 mm, where the raw
+    path (the paper's input) leaves the eq. 38-type model about a metre behind."""
+    m = tuned.POSITION_MODEL
+    h = 0.01
+    t = np.arange(0, 20, h)
+    s = helical().sample(t)
+    ad, bd = m.discretize(h)
+    c_v, c_a, c_j = tuned.shaping(h)
+    for shaped, bound in ((True, 1e-4), (False, 0.05)):
+        r = s.pos[:, 0] + ((c_v * s.vel[:, 0] + c_a * s.acc[:, 0] + c_j * s.jerk[:, 0]) if shaped else 0)
+        xm = np.array([s.pos[0, 0], s.vel[0, 0]])
+        err = []
+        for k in range(t.size):
+            err.append(xm[0] - s.pos[k, 0])
+            xm = ad @ xm + bd * r[k]
+        e = np.max(np.abs(err[100:]))
+        assert (e < bound) if shaped else (e > bound)
+
+
+@pytest.mark.parametrize("name", ["lqr", "mrac"])
+def test_tuned_stacks_track_the_helix_at_centimetre_level(name):
+    log = simulate(load_scenario("helical"), name, profile="tuned")
+    assert not log.diverged and log.profile == "tuned"
+    s = log.t >= 5.0
+    rmse = np.sqrt(np.mean(np.sum((log.state[s, :3] - log.pos_des[s]) ** 2, axis=1)))
+    assert rmse < 0.02  # measured: lqr 0.14 cm, mrac 0.57 cm
+    paper = simulate(load_scenario("helical"), name, profile="paper")
+    assert np.sqrt(np.mean(np.sum((paper.state[s, :3] - paper.pos_des[s]) ** 2, axis=1))) > 0.5
+
+
+def test_tuned_mrac_adapts_to_the_slow_disturbance():
+    """sin(0.03 t) N on each axis: the tuned PD+feedforward (no integral action) is left
+    about 7 cm off; the tuned MRAC's theta_1 takes the force up (1.3 cm measured)."""
+    sc = load_scenario("main-unmatched-slow").with_(duration=60.0)
+    out = {}
+    for name in ("lqr", "mrac"):
+        log = simulate(sc, name, profile="tuned")
+        s = log.t >= 5.0
+        out[name] = np.sqrt(np.mean(np.sum((log.state[s, :3] - log.pos_des[s]) ** 2, axis=1)))
+    assert out["mrac"] < 0.5 * out["lqr"]
+
+
+def test_profiles_are_checked():
+    assert get_stack("mrac", "tuned") is STACKS_BY_PROFILE["tuned"]["mrac"]
+    with pytest.raises(UnknownControllerError, match="has no 'tuned' profile yet"):
+        get_stack("nnmrac-online", "tuned")
+    with pytest.raises(UnknownControllerError, match="unknown profile 'fast'"):
+        get_stack("mrac", "fast")
