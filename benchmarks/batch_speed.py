@@ -13,10 +13,11 @@ is timed ``--runs`` times. Two figures, medians over the runs:
   also prepares every vehicle's arrays in Python (trajectory, disturbance, controller gains)
   and assembles the FlightLogs.
 
-Memory: the batch holds, per vehicle, n_steps x 6 floats of disturbance force and torque,
-the trajectory at the position rate and the logs at the log rate, once in the per-vehicle
-preparation and once stacked: about 1.5 MB per vehicle for 10 s (1.5 GB for 1000). The
-estimate is printed and a batch above ``--max-gb`` is refused; the peak RSS is reported.
+Memory: the batch holds, per vehicle, the reference rows at the position rate (15 floats
+each), the laws' arrays, the world's table and the logs at the log rate, once in the
+per-vehicle preparation and once stacked. The estimate (from the arrays ``_prepare`` makes
+for one vehicle) is printed, a batch above ``--max-gb`` is refused, and the peak RSS is
+reported.
 
 Target (issue 6, 2-core machine): a batch of 1000 >= 2,000,000 vehicle-steps/s.
 
@@ -35,7 +36,7 @@ import numpy as np
 import _bench
 from quadmrac.world.disturbances import AXES, Disturbance, Sine
 from quadmrac.world.scenario import load_scenario
-from quadmrac.sim.simulate import NA, simulate_batch
+from quadmrac.sim.simulate import _prepare, simulate_batch
 
 TARGET = 2_000_000
 TARGET_SIZE = 1000
@@ -55,12 +56,29 @@ def fleet(n: int, duration: float, seed: int = 0) -> list:
     return out
 
 
-def bytes_per_vehicle(sc, duration: float) -> int:
-    steps = round(duration / sc.dt)
-    n_pos = steps // round(1.0 / (sc.position_rate_hz * sc.dt)) + 1
-    n_log = steps // round(1.0 / (sc.log_rate_hz * sc.dt)) + 1
-    per_prep = 8 * (steps * 6 + n_pos * 7 + n_log * (3 + 13 + 3 + 4 + 3 + 4 + 4 + 4 + 6 * NA))
-    return 2 * per_prep + 8 * n_log * (3 + 3 + 3 + 3 + 1)  # prepared + stacked, + FlightLog
+def _nbytes(obj) -> int:
+    """Bytes of the NumPy arrays in a prepared flight (dicts, Law / World tuples, arrays)."""
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes
+    if isinstance(obj, dict):
+        return sum(_nbytes(v) for v in obj.values())
+    if isinstance(obj, tuple):
+        return sum(_nbytes(v) for v in obj)
+    return 0
+
+
+def bytes_per_vehicle(sc, name: str, duration: float, weights) -> int:
+    """Estimated bytes per vehicle: the arrays ``_prepare`` makes for one vehicle (reference
+    rows at the position rate, the laws' arrays, the world, the log buffers), once prepared
+    and once stacked for the batch kernel, plus the FlightLog's columns that are new arrays
+    (time, desired position / velocity / yaw, the adaptive columns: about 11 + the log width
+    floats per log sample)."""
+    prep = _prepare(sc, name, duration, weights)
+    keys = ("arrays", "pos_law", "att_law", "world")
+    per_prep = sum(_nbytes(prep[k]) for k in keys)
+    n_log = prep["arrays"]["log_x"].shape[0]
+    width = prep["arrays"]["log_pos"].shape[1] + prep["arrays"]["log_att"].shape[1]
+    return 2 * per_prep + 8 * n_log * (1 + 3 + 3 + 1 + width)
 
 
 def max_rss_mb() -> float:
@@ -72,7 +90,7 @@ def measure(name: str, sizes, weights, runs: int, duration: float, max_gb: float
     rows = []
     for n in sizes:
         scs = fleet(n, duration)
-        est = bytes_per_vehicle(scs[0], duration) * n
+        est = bytes_per_vehicle(scs[0], name, duration, weights) * n
         if est > max_gb * 2 ** 30:
             rows.append({"vehicles": n, "skipped": f"estimated {est / 2 ** 30:.1f} GB > "
                                                    f"--max-gb {max_gb}"})

@@ -1,13 +1,17 @@
 """Controller update latency per stack: median and 99th percentile, in microseconds.
 
-One controller update is what the flight loop (``quadmrac.sim.simulate._fly``) runs at a position
-tick: the position law with the conversion block (``stack.position_tick``), the attitude law
-(``stack.attitude_tick``) and the allocation
-(``plant.rotor_speeds_from_controls``). A compiled (@njit) harness below calls exactly these
-compiled functions, in the loop's order, on realistic inputs: the states, desired positions,
-velocities and headings logged by a real flight of the ``main`` survey with the same stack
-(6192 samples, replayed ``--passes`` times; the controller's own state, reference models,
-adaptive parameters and, for nnmrac-online, the network weights evolve as in flight).
+One controller update is what the flight loop (``quadmrac.sim.loop._fly``) runs when both
+laws are due: the position law with its conversion block
+(``stacks.position_tick(pos_law, x, ref_row, pcmd)``), the attitude law
+(``stacks.attitude_tick(att_law, x, pcmd, acmd)``) and the allocation
+(``plant.rotor_speeds_from_controls``), with the loop's hand-overs between them. A compiled
+(@njit) harness below calls exactly these compiled functions, in the loop's order, on the
+``Law`` values that ``quadmrac.sim.simulate._prepare`` builds for a flight, and on realistic
+inputs: the states logged by a real flight of the ``main`` survey with the same stack and the
+reference rows at the same times (``scenario.trajectory.sample(log.t).table()``: p, v, a,
+jerk, yaw, yaw rate, yaw acceleration); 6192 samples, replayed ``--passes`` times. The laws'
+own state (reference models, adaptive parameters, memories and, for nnmrac-online, the
+network weights) evolves as in flight.
 
 Two clocks, both given in the output:
 - per call: ``clock_gettime(CLOCK_MONOTONIC)`` called from the compiled code through ctypes
@@ -34,6 +38,7 @@ from numba import njit
 
 import _bench
 from quadmrac.control import stacks
+from quadmrac.control.law import CMD_QD, CMD_WIDTH, OUT_ATTITUDE, OUT_ROTORS
 from quadmrac.model.plant import rotor_speeds_from_controls
 from quadmrac.world.scenario import load_scenario
 from quadmrac.sim.simulate import _prepare, simulate
@@ -68,44 +73,50 @@ def _clock_pair_ns(n):
 
 # mode: 0 no clock (block timing from Python), 1 one clock pair around each kernel,
 #       2 one clock pair around the whole update. Columns of ``out``: position law with
-#       the conversion (stacks.position_tick), unused, attitude law,
-#       allocation, whole update (mode 2).
+#       the conversion (stacks.position_tick), unused (the conversion runs inside the
+#       position law), attitude law (stacks.attitude_tick), allocation, whole update (mode 2).
 @njit(cache=False)
-def _updates(mode, j0, count, pos_law, att_law, online, p_nom, pos_cfg, pos_st, att_cfg,
-             att_st, att_mem, pW1, pb1, pW2, pb2, pxmin, pxmax, pymin, pymax, lr,
-             aW1, ab1, aW2, ab2, axmin, axmax, aymin, aymax, u_lim,
-             states, pd, vd, yaw, out):
+def _updates(mode, j0, count, pos_law, att_law, has_att, p_nom, states, refs, out):
     n = states.shape[0]
     ts = np.zeros(2, np.int64)
-    uv = np.zeros(3)
-    q_d = np.zeros(4)
-    q_d[0] = 1.0
-    v = np.zeros(3)
+    pcmd = np.zeros(CMD_WIDTH)
+    pcmd[CMD_QD] = 1.0
+    acmd = np.zeros(4)
     u = np.zeros(4)
     w = np.zeros(4)
-    xin = np.zeros(pW1.shape[1])
-    yout = np.zeros(pW2.shape[0])
-    err = np.zeros(pW2.shape[0])
+    final = att_law.output if has_att else pos_law.output
     acc = 0.0
     t0 = t1 = t2 = t3 = t4 = 0
     for c in range(count):
         j = (j0 + c) % n
         x = states[j]
-        if mode == 1:
+        if mode != 0:
             t0 = _now(ts)
-        elif mode == 2:
-            t0 = _now(ts)
-        u[0] = stacks.position_tick(pos_law, online, p_nom, pos_cfg, pos_st, pW1, pb1, pW2,
-                                    pb2, pxmin, pxmax, pymin, pymax, lr, x, pd[j], vd[j],
-                                    yaw[j], uv, q_d, xin, yout, err)
+        # the loop's order and hand-overs (quadmrac.sim.loop._fly)
+        stacks.position_tick(pos_law, x, refs[j], pcmd)
+        if pos_law.output == OUT_ATTITUDE:
+            u[0] = pcmd[0]
+        else:
+            for i in range(4):
+                u[i] = pcmd[i]
         if mode == 1:
             t1 = _now(ts)
             t2 = t1  # the conversion runs inside stacks.position_tick
-        stacks.attitude_tick(att_law, p_nom, att_cfg, att_st, att_mem, aW1, ab1, aW2, ab2,
-                             axmin, axmax, aymin, aymax, u_lim, x, q_d, v, u)
+        if has_att:
+            stacks.attitude_tick(att_law, x, pcmd, acmd)
+            if att_law.output == OUT_ROTORS:
+                for i in range(4):
+                    u[i] = acmd[i]
+            else:
+                for i in range(1, 4):
+                    u[i] = acmd[i]
         if mode == 1:
             t3 = _now(ts)
-        rotor_speeds_from_controls(u, p_nom, w)
+        if final == OUT_ROTORS:
+            for i in range(4):
+                w[i] = u[i]
+        else:
+            rotor_speeds_from_controls(u, p_nom, w)
         if mode == 1:
             t4 = _now(ts)
             out[c, 0] = t1 - t0
@@ -119,20 +130,22 @@ def _updates(mode, j0, count, pos_law, att_law, online, p_nom, pos_cfg, pos_st, 
     return acc
 
 
+def _fresh(law):
+    """A copy of a Law's arrays (the harness changes the state as a flight does)."""
+    return law._replace(cfg=law.cfg.copy(), icfg=law.icfg.copy(), state=law.state.copy(),
+                        work=law.work.copy())
+
+
 def _inputs(name: str, weights) -> tuple[list, tuple]:
-    """The kernels' arrays (fresh copies, as a flight starts) and a flight's logged inputs."""
+    """The laws as a flight starts (fresh copies) and a real flight's states and reference
+    rows at its log ticks."""
     sc = load_scenario("main")
     log = simulate(sc, name, weights=weights)
     prep = _prepare(sc, name, None, weights)
-    a = {k: np.array(v, copy=True) for k, v in prep["arrays"].items()}
-    info = prep["info"]
-    args = [info.position_law, info.attitude_law, info.online, a["p_nom"], a["pos_cfg"],
-            a["pos_st"], a["att_cfg"], a["att_st"], a["att_mem"],
-            a["pW1"], a["pb1"], a["pW2"], a["pb2"], a["pxmin"], a["pxmax"], a["pymin"],
-            a["pymax"], prep["lr"], a["aW1"], a["ab1"], a["aW2"], a["ab2"], a["axmin"],
-            a["axmax"], a["aymin"], a["aymax"], prep["u_lim"]]
-    flight = (np.ascontiguousarray(log.state), np.ascontiguousarray(log.pos_des),
-              np.ascontiguousarray(log.vel_des), np.ascontiguousarray(log.yaw_des))
+    args = [_fresh(prep["pos_law"]), _fresh(prep["att_law"]),
+            prep["stack"].attitude is not None, prep["arrays"]["p_nom"].copy()]
+    refs = np.ascontiguousarray(sc.trajectory.sample(log.t).table())
+    flight = (np.ascontiguousarray(log.state), refs)
     return args, flight
 
 
@@ -148,8 +161,9 @@ def measure(name: str, weights, passes: int = 20) -> dict:
     _updates(1, 0, min(n, 2000), *args, *flight, out)  # compile and warm up
     overhead = float(np.median(_clock_pair_ns(100_000)))
 
+    has_att = bool(args[2])
     res = {"stack": name, "samples": total, "flight_samples": n,
-           "clock_pair_overhead_ns": overhead}
+           "clock_pair_overhead_ns": overhead, "has_attitude_law": has_att}
     # whole update, one clock pair each
     _updates(2, 0, total, *args, *flight, out)
     whole = np.maximum(out[:, 4] - overhead, 0) / 1e3
@@ -161,6 +175,9 @@ def measure(name: str, weights, passes: int = 20) -> dict:
     for col, kname in enumerate(("position", "conversion", "attitude", "allocation")):
         if kname == "conversion":
             kernels[kname] = None  # inside stacks.position_tick, timed with the position law
+            continue
+        if kname == "attitude" and not has_att:
+            kernels[kname] = None  # the position law outputs moments or rotor speeds
             continue
         d = np.maximum(out[:, col] - overhead, 0) / 1e3
         kernels[kname] = {"median": float(np.median(d)), "p99": _pct(d, 99)}
@@ -193,12 +210,12 @@ def _text(r: dict) -> None:
     for s in r["stacks"]:
         k = s["kernels_us"]
 
-        def cell(x, w):
-            return f"{'(in pos)' if x is None else format(x['median'], '.3f'):>{w}}"
+        def cell(x, w, none="(in pos)"):
+            return f"{none if x is None else format(x['median'], '.3f'):>{w}}"
 
         print(f"  {s['stack']:<24}{s['update_us']['median']:>10.3f}{s['update_us']['p99']:>9.3f}"
               f"{s['update_us']['p99_9']:>10.3f}  {cell(k['position'], 10)}"
-              f"{cell(k['conversion'], 9)}{cell(k['attitude'], 10)}{cell(k['allocation'], 8)}"
+              f"{cell(k['conversion'], 9)}{cell(k['attitude'], 10, '(none)')}{cell(k['allocation'], 8)}"
               f"  {s['block_mean_us']['median']:>9.3f}{s['block_mean_us']['p99']:>9.3f}")
     ok = all(s["meets_target"] for s in r["stacks"])
     print(f"  target <= {TARGET_US} us median for every stack: {'met' if ok else 'MISSED'}"

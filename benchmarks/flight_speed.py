@@ -101,9 +101,12 @@ def profile(sc, rows: list, weights, runs: int) -> dict:
         lat = cl.measure(r["stack"], weights, passes=5)
         k = lat["kernels_us"]
         pos_us = k["position"]["median"] + (k["conversion"]["median"] if k["conversion"] else 0)
-        ctrl_ns = (pos_us * 1e3 / prep["pos_every"]
-                   + (k["attitude"]["median"] + k["allocation"]["median"]) * 1e3
-                   / prep["att_every"])
+        if k["attitude"] is None:  # no attitude law: allocation at the position rate
+            ctrl_ns = (pos_us + k["allocation"]["median"]) * 1e3 / prep["pos_every"]
+        else:
+            ctrl_ns = (pos_us * 1e3 / prep["pos_every"]
+                       + (k["attitude"]["median"] + k["allocation"]["median"]) * 1e3
+                       / prep["att_every"])
         total = 1e9 / r["best_loop_steps_per_s"]  # best against best (see rk4_ns_per_step)
         out["stacks"][r["stack"]] = {
             "ns_per_step": total, "rk4_ns": rk4, "controller_ns": ctrl_ns,

@@ -82,7 +82,9 @@ def table(res: dict) -> str:
                         f"ru_maxrss MB | {c['stack']} | {c['tracemalloc_peak_mb']:.1f} / "
                         f"{c['ru_maxrss_mb']:.0f} | | |")
     r = res.get("rotorpy")
-    if r:
+    if r and r.get("skipped"):
+        rows.append(f"| 10 s circle vs RotorPy | | {r['skipped']} | | |")
+    elif r:
         for s in r["results"]:
             rows.append(f"| 10 s circle, steps/s | {s['sim']} | {s['steps_per_s']:,.0f} | | |")
         for line in r["ratios"]:

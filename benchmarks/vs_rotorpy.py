@@ -59,7 +59,8 @@ class Circle(Trajectory):
         pos = np.stack([self.center[0] + r * c, self.center[1] + r * s, self.center[2] + z], 1)
         vel = np.stack([-r * w * s, r * w * c, z], 1)
         acc = np.stack([-r * w * w * c, -r * w * w * s, z], 1)
-        return TrajectorySample(pos, vel, acc, z.copy(), z.copy())
+        jerk = np.stack([r * w ** 3 * s, -r * w ** 3 * c, z], 1)
+        return TrajectorySample(pos, vel, acc, z.copy(), z.copy(), jerk, z.copy())
 
     def describe(self) -> dict:
         return {"name": self.name, "radius": self.radius, "freq_hz": self.freq_hz,
@@ -152,8 +153,11 @@ def main(argv=None) -> dict:
         from importlib.metadata import version
 
         rp_version = version("rotorpy")
-    except ImportError as e:
-        raise SystemExit(f"RotorPy is not installed ({e}): pip install -e '.[bench]'")
+    except ImportError as e:  # optional: say so and skip (run_all.py goes on)
+        result = {"machine": _bench.machine(), "runs": args.runs,
+                  "skipped": f"RotorPy is not installed ({e}): pip install -e '.[bench]'"}
+        _bench.emit(result, args.json, lambda r: print(f"vs_rotorpy: skipped: {r['skipped']}"))
+        return result
     weights = _bench.load_weights_or_none(args.weights)
     ours = [run_quadmrac(s, weights, args.runs) for s in _bench.stacks_for(weights, STACKS)]
     theirs = [run_rotorpy(rate, args.runs) for rate in args.rates]
