@@ -8,7 +8,7 @@ their outputs are held in between (zero-order hold). The loop knows laws only as
 through :func:`specialise`).
 
 Order within plant step k (t = k dt): position law (if due) -> attitude law (if due) ->
-allocation (if a law ran) -> laws' logs -> world step (true parameters, disturbance force and
+allocation (if a law ran) -> world step (true parameters, disturbance force and
 torque at t and x) -> log (if due: the state at t and the inputs applied over [t, t + dt)) ->
 plant step -> divergence checks.
 
@@ -28,7 +28,7 @@ from ..control.law import CMD_QD, CMD_WIDTH, OUT_ATTITUDE, OUT_ROTORS, REF_P, La
 from ..control.stacks import attitude_log, attitude_tick, position_log, position_tick
 from ..model.plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
 from ..model.plant import rotor_speeds_from_controls
-from ..world.world import World, world_step
+from ..world.world import NONE, World, world_step
 
 CRASH_SPEED = 2.0  # m/s: touching the ground faster than this is a crash
 RUNAWAY_DISTANCE = 100.0  # m from the desired position
@@ -53,9 +53,15 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every,
     u = np.zeros(4)
     w = np.zeros(4)
     uapp = np.empty(4)
-    p = world.p0.copy()
     force = np.zeros(3)
     torque = np.zeros(3)
+    # a world with no schedule and no component is static: the plant reads the nominal
+    # parameters and zero force and torque, and no world step runs (a quarter of a step's cost)
+    static = world.sched[0] == 0.0
+    for r in range(world.table.shape[0]):
+        if world.table[r, 0] != NONE:
+            static = False
+    p = world.p0 if static else world.p0.copy()
     n_ref = ref.shape[0]
     n_log = 0
     status = 0
@@ -81,7 +87,8 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every,
                 w[:] = u
             else:
                 rotor_speeds_from_controls(u, p_nom, w)
-        world_step(world, k * dt, x, p, force, torque)
+        if not static:
+            world_step(world, k * dt, x, p, force, torque)
         if k % log_every == 0:
             i = n_log
             log_x[i] = x

@@ -85,7 +85,8 @@ def component_row(c) -> np.ndarray:
 @njit(cache=True)
 def world_params(p0, sched, t, p):
     """The true parameters at time t into ``p`` (section IV-C schedule when active)."""
-    p[:] = p0
+    for i in range(p0.shape[0]):  # an element loop: cheaper than p[:] = p0 here
+        p[i] = p0[i]
     if sched[0] == 0.0:
         return
     on = t >= sched[4]
