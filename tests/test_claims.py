@@ -341,3 +341,76 @@ def test_markdown_table_and_save(tmp_path):
     save_claims(path, res)
     assert path.read_text(encoding="utf-8") == md
     assert [p.name for p in tmp_path.iterdir()] == ["claims.md"]
+
+
+# ----- profiles (issue 10) -------------------------------------------------------------------
+def _two_profiles(tuned_controllers=CONTROLLERS, tuned_changes=None) -> list[dict]:
+    """The paper rows, the tuned rows of ``tuned_controllers`` and an se3 reference row per
+    scenario (which no claim may use: it would otherwise make C5's table bigger)."""
+    paper = [{**r, "profile": "paper"} for r in make_rows()]
+    tuned = [{**r, "profile": "tuned"} for r in make_rows(tuned_changes)
+             if r["controller"] in tuned_controllers]
+    ref = [{**make_row(sc, "lqr"), "controller": "se3", "profile": "paper",
+            "rmse_position_m": 1e-9} for sc in SCENARIOS]
+    return paper + tuned + ref
+
+
+@pytest.fixture
+def tuned_table(monkeypatch):
+    """Set which of the four stacks the tuned profile has (at run time, as the stack table)."""
+    from quadmrac.control import stacks
+
+    def have(*names):
+        fake = {n: stacks.STACKS_BY_PROFILE["paper"][n] for n in names}
+        monkeypatch.setitem(stacks.STACKS_BY_PROFILE, "tuned", fake)
+    return have
+
+
+def test_profile_filters_rows(tuned_table):
+    tuned_table(*CONTROLLERS)
+    rows = _two_profiles(tuned_changes={("*", "nnmrac-online"): {"wall_s": 100.0}})
+    with pytest.raises(ValueError, match="second flight"):
+        evaluate_claims(rows)  # both profiles at once: duplicate pairs
+    paper = evaluate_claims(rows, profile="paper")
+    assert paper == evaluate_claims(make_rows())  # the se3 row and the tuned rows left out
+    tuned = {r["id"]: r["verdict"] for r in evaluate_claims(rows, profile="tuned")}
+    assert tuned == {**dict.fromkeys(cl.CLAIM_IDS, HOLDS), "C5": DOES_NOT_HOLD}
+    # rows without a profile key are paper rows
+    assert evaluate_claims(make_rows(), profile="paper") == evaluate_claims(make_rows())
+    assert all(r["verdict"] == NOT_EVALUATED
+               for r in evaluate_claims(make_rows(), profile="tuned"))
+    with pytest.raises(ValueError, match="unknown profile 'fancy'"):
+        evaluate_claims(rows, profile="fancy")
+
+
+def test_stacks_missing_in_a_profile_are_not_evaluated(tuned_table):
+    tuned_table("lqr", "mrac")
+    rows = _two_profiles(("lqr", "mrac"))
+    res = evaluate_claims(rows, profile="tuned")
+    assert [r["verdict"] for r in res] == [NOT_EVALUATED] * 5
+    for r in res:
+        assert "the tuned profile has no nnmrac-offline, nnmrac-online" in r["evidence"] \
+            or "the tuned profile has no nnmrac-online" in r["evidence"], r["evidence"]
+        assert r["numbers"]["unavailable_stacks"]
+        assert r["rule"].endswith(".")
+    # only the online stack: C5 is judged, the others still need the offline one
+    tuned_table("lqr", "mrac", "nnmrac-online")
+    rows = _two_profiles(("lqr", "mrac", "nnmrac-online"))
+    got = {r["id"]: r["verdict"] for r in evaluate_claims(rows, profile="tuned")}
+    assert got == {**dict.fromkeys(("C1", "C2", "C3", "C4"), NOT_EVALUATED), "C5": HOLDS}
+    # the stack table is read at call time: the paper profile is unaffected
+    assert {r["verdict"] for r in evaluate_claims(rows, profile="paper")} == {HOLDS}
+
+
+def test_markdown_one_table_per_profile(tmp_path, tuned_table):
+    tuned_table("lqr", "mrac")
+    rows = _two_profiles(("lqr", "mrac"))
+    res = {p: evaluate_claims(rows, profile=p) for p in ("paper", "tuned")}
+    md = claims_markdown(res)
+    assert md.count("| id | claim | verdict | evidence | rule |") == 2
+    paper, tuned = md.split("## Profile `tuned`")
+    assert "## Profile `paper`" in paper
+    assert paper.count("**holds**") == 5 and tuned.count("**not evaluated**") == 5
+    assert len([ln for ln in md.splitlines() if ln.startswith("| C")]) == 10
+    save_claims(tmp_path / "claims.md", res)
+    assert (tmp_path / "claims.md").read_text(encoding="utf-8") == md

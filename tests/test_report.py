@@ -114,6 +114,7 @@ def test_report_content(report):
         (path.parent.parent.parent / n).read_bytes() for n in ("a.png", "b.png")]
     # every flight appears in each metrics table, the diverged one marked
     assert text.count('<td class="id">nnmrac-online</td>') == 2 * 4  # 3 groups + "Other"
+    assert text.count("<th>scenario</th><th>controller</th><th>profile</th>") == 4
     assert "(diverged at 4.5 s)" in text
     assert "kept &lt;b&gt;" in text  # unknown metric keys are not dropped
     # headline: best of the row bold (nnmrac-online has the lowest error)
@@ -121,8 +122,11 @@ def test_report_content(report):
     # ... and the settled RMSE beside it: pos, settled, mf for each controller
     head = text[text.index('id="headline-table"'):]
     head = head[:head.index("</table>")]
-    assert head.count("<th>pos</th><th>settled</th><th>mf</th>") == len(CONTROLLERS)
-    assert head.count('colspan="3"') == len(CONTROLLERS)
+    # rows without a profile are paper rows: one column group, one line per controller
+    assert head.count("<th>pos</th><th>settled</th><th>mf</th>") == 1
+    assert head.count('<th colspan="3">paper</th>') == 1 and "tuned" not in head
+    assert all(head.count(f'<th class="stack">{c}</th>') == len(SCENARIOS) for c in CONTROLLERS)
+    assert "reference" not in head
     assert "rmse_position_settled_m" in text and "t &gt;= 5 s" in text
     best = re.findall(r'<td class="num best">([^<]*)</td>', head)
     assert best == ["0.025", "0.003125", "0.0125",  # helical: nnmrac-online best of all three
@@ -150,6 +154,60 @@ def test_report_is_self_contained(report):
     for ref in refs:
         assert ref.startswith(("data:image/png;base64,", "#")), ref[:60]
     assert f'http-equiv="Content-Security-Policy" content="{html.escape(CSP)}"' in text
+
+
+def two_profile_rows() -> list[dict]:
+    """make_rows() as paper rows, the tuned profile's lqr and mrac (ten times better), and
+    an se3 reference row per scenario."""
+    paper = [{**r, "profile": "paper"} for r in make_rows()]
+    tuned = [{**r, "profile": "tuned", "diverged": False, "diverged_reason": "",
+              "rmse_position_m": r["rmse_position_m"] / 10,
+              "rmse_position_settled_m": 0.0001 * (1 + i)}
+             for i, r in enumerate(make_rows()) if r["controller"] in ("lqr", "mrac")]
+    ref = [{**r, "controller": "se3", "profile": "paper", "diverged": False,
+            "rmse_position_m": 0.0777, "rmse_position_settled_m": 0.0666,
+            "rmse_model_following_m": None}
+           for r in make_rows() if r["controller"] == "lqr"]
+    return paper + tuned + ref
+
+
+def test_report_two_profiles_side_by_side(tmp_path, monkeypatch):
+    from quadmrac.control import stacks
+
+    tuned = {n: stacks.STACKS_BY_PROFILE["paper"][n] for n in ("lqr", "mrac", "se3")}
+    monkeypatch.setitem(stacks.STACKS_BY_PROFILE, "tuned", tuned)
+    rows = two_profile_rows()
+    claims = {p: evaluate_claims(rows, profile=p) for p in ("paper", "tuned")}
+    text = render_report(rows, claims, [], SCENARIO_DEFS, META)
+    head = text[text.index('id="headline-table"'):]
+    head = head[:head.index("</table>")].replace("\n", "")
+    assert '<th colspan="3">paper</th><th colspan="3">tuned</th>' in head
+    assert head.count("<th>pos</th><th>settled</th><th>mf</th>") == 2
+    # one line per stack and scenario, the tuned numbers beside the paper ones
+    lines = [ln for ln in head.split("<tr") if "mrac</th>" in ln and "nnmrac" not in ln]
+    assert len(lines) == len(SCENARIOS)
+    assert "0.05" in lines[0] and "0.005" in lines[0]  # paper pos, tuned pos of mrac
+    # the reference row: labelled, its numbers under both profiles, never bold
+    refs = [ln for ln in head.split("<tr") if ln.startswith(' class="reference"')]
+    assert len(refs) == len(SCENARIOS)
+    assert all("se3 (reference" in ln and ln.count(">0.0777<") == 2 for ln in refs)
+    assert all("best" not in ln for ln in refs)
+    # the stacks the tuned profile lacks are named
+    assert head.count("not in the tuned profile yet") == 2 * len(SCENARIOS)
+    assert "Not available in the tuned profile yet: nnmrac-offline, nnmrac-online" in text
+    # best per scenario and profile: tuned mrac beats tuned lqr on pos
+    best = re.findall(r'<td class="num best">([^<]*)</td>', head)
+    assert "0.005" in best and "0.0777" not in best
+    # claims: one table per profile, ids unique
+    for p in ("paper", "tuned"):
+        assert f'id="claims-table-{p}"' in text and f'id="claims-{p}"' in text
+        for c in claims[p]:
+            assert text.count(f'<tr id="claim-{p}-{c["id"]}">') == 1
+    assert "Claims, tuned profile" in text and "5 not evaluated" in text
+    # the metrics tables carry the profile
+    assert '<td class="id">tuned</td>' in text and '<td class="id">se3</td>' in text
+    assert "in the tuned profile (lqr, mrac)" in text
+    assert "of the reference stack se3" in text
 
 
 def test_figure_must_be_png(tmp_path):

@@ -1,4 +1,5 @@
-"""`quadmrac reproduce` (issue 5): outputs, determinism, bad input."""
+"""`quadmrac reproduce` (issues 5, 10): outputs of both profiles and the se3 reference,
+determinism, bad input."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import sys
 import pytest
 
 from quadmrac.learning import loader as W
-from quadmrac.analysis.matrix import CONTROLLERS, PAPER_FIGURES, SCENARIOS
+from quadmrac.analysis.matrix import (PAPER_FIGURES, PROFILES, REFERENCE, SCENARIOS,
+                                      controllers_for, matrix_jobs, missing_for)
 
 
 def run(*args, timeout=600):
@@ -38,25 +40,55 @@ def two_runs(tmp_path_factory):
 def test_outputs_complete(two_runs):
     out, r = two_runs[0]
     assert "C1:" in r.stdout and "C5:" in r.stdout
+    for p in PROFILES:
+        assert f"claims, {p} profile:" in r.stdout
+        assert f"lqr/{p}" in r.stdout
+    assert "se3 (ref)" in r.stdout and "settled position RMSE" in r.stdout
+    assert f"({len(matrix_jobs())} flights;" in r.stdout
     rows = _rows(out / "metrics.csv")
-    assert [(x["scenario"], x["controller"]) for x in rows] == \
-        [(s, c) for s in SCENARIOS for c in CONTROLLERS]
-    assert {"rmse_position_m", "rmse_xyz_m_x", "control_energy_4", "wall_s"} <= set(rows[0])
+    assert [(x["scenario"], x["controller"], x["profile"]) for x in rows] == matrix_jobs()
+    # both profiles: the paper's four stacks, and the tuned profile's share of them
+    for p in PROFILES:
+        got = [(x["scenario"], x["controller"]) for x in rows
+               if x["profile"] == p and x["controller"] != REFERENCE]
+        assert got == [(s, c) for s in SCENARIOS for c in controllers_for(p)], p
+    assert [x["scenario"] for x in rows if x["controller"] == REFERENCE] == list(SCENARIOS)
+    assert {"lqr", "mrac"} <= set(controllers_for("tuned"))
+    assert {"rmse_position_m", "rmse_position_settled_m", "settle_s", "profile",
+            "rmse_xyz_m_x", "control_energy_4", "wall_s"} <= set(rows[0])
+    assert all(x["rmse_position_settled_m"] not in ("", "None") for x in rows)
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert len([f for f in figs if f.startswith("fig")]) == len(PAPER_FIGURES)
+    assert len([f for f in figs if f.startswith("tuned_fig")]) == len(PAPER_FIGURES)
     assert len([f for f in figs if f.startswith("cmp_")]) == 3 * len(SCENARIOS)
+    assert len([f for f in figs if f.startswith("tuned_cmp_")]) == 3 * len(SCENARIOS)
     claims = (out / "claims.md").read_text()
-    for cid in ("C1", "C2", "C3", "C4", "C5"):
-        assert f"| {cid} |" in claims
+    assert "## Profile `paper`" in claims and "## Profile `tuned`" in claims
+    paper, tuned = claims.split("## Profile `tuned`")
+    for part in (paper, tuned):
+        for cid in ("C1", "C2", "C3", "C4", "C5"):
+            assert part.count(f"| {cid} |") == 1, cid
+    if missing_for("tuned"):
+        assert "**not evaluated**" in tuned and "the tuned profile has no" in tuned
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and "Figure 25 of the paper" in html
+    assert "Figure 25 of the paper, flown in the tuned profile" in html
+    head = html[html.index('id="headline-table"'):]
+    head = head[:head.index("</table>")]
+    for p in PROFILES:
+        assert f'<th colspan="3">{p}</th>' in head
+    assert head.count('<tr class="reference">') == len(SCENARIOS)
+    assert "se3 (reference" in head
+    for c in missing_for("tuned"):
+        assert "not in the tuned profile yet" in head and c in html
+    assert 'id="claims-table-paper"' in html and 'id="claims-table-tuned"' in html
     assert (out / "run.json").exists() and (out / "metrics.json").exists()
 
 
 def test_two_runs_give_identical_metrics(two_runs):
     (a, _), (b, _) = two_runs
     ra, rb = _rows(a / "metrics.csv"), _rows(b / "metrics.csv")
-    assert len(ra) == len(rb) == 20
+    assert len(ra) == len(rb) == len(matrix_jobs())
     for x, y in zip(ra, rb):
         for key in x:
             if key != "wall_s":

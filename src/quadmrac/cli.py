@@ -100,30 +100,48 @@ def train(out, seed, no_figures) -> None:
 @click.option("--weights", type=click.Path(), default=None,
               help="Folder of trained networks (default: shipped).")
 def reproduce(out, quick, jobs, weights) -> None:
-    """The paper's experiments: 5 scenarios x 4 controllers -> metrics, figures, claims, report."""
+    """The paper's experiments: 5 scenarios x the four stacks in both profiles (paper, tuned)
+    + the se3 reference -> metrics, figures, claims per profile, report."""
     from tqdm import tqdm
 
-    from .analysis.experiments import CONTROLLERS, SCENARIOS, check_inputs, reproduce as run
+    from .analysis.experiments import (PROFILES, REFERENCE, SCENARIOS, check_inputs,
+                                       matrix_jobs, reproduce as run)
 
     if jobs is not None and jobs < 1:
         raise UsageError(f"--jobs must be an integer >= 1, got {jobs}")
     check_inputs(out, weights)
     cmd = "quadmrac " + " ".join(sys.argv[1:]) if sys.argv[1:] else "quadmrac reproduce"
-    with tqdm(total=len(SCENARIOS) * len(CONTROLLERS), desc="flights", unit="flight") as bar:
+    with tqdm(total=len(matrix_jobs()), desc="flights", unit="flight") as bar:
         res = run(out, quick=quick, jobs=jobs, weights=weights, progress=bar.update, command=cmd)
-    click.echo(f"{'scenario':<22}" + "".join(f"{c:>16}" for c in CONTROLLERS)
-               + "   (position RMSE vs desired [m])")
-    for s in SCENARIOS:
-        vals = {r["controller"]: r for r in res["rows"] if r["scenario"] == s}
-        cells = []
-        for c in CONTROLLERS:
-            r = vals[c]
-            cells.append(f"{'DIVERGED':>16}" if r["diverged"] else f"{r['rmse_position_m']:16.4f}")
-        click.echo(f"{s:<22}" + "".join(cells))
-    click.echo("")
-    for c in res["claims"]:
-        click.echo(f"{c['id']}: {c['verdict']:<14} {c['claim']}")
-    click.echo(f"wrote {out}/ (report.html, claims.md, metrics.csv, figures/) in {res['wall_s']:.1f} s")
+    rows = res["rows"]
+    cols = list(dict.fromkeys((r["controller"], r.get("profile") or "paper") for r in rows))
+    cols.sort(key=lambda cp: cp[0] == REFERENCE)  # the reference column last
+    heads = [f"{c}/{p}" if c != REFERENCE else f"{c} (ref)" for c, p in cols]
+    width = max(16, max(len(h) for h in heads) + 2)
+    cell = {(r["scenario"], r["controller"], r.get("profile") or "paper"): r for r in rows}
+    for key, what in (("rmse_position_m", "position RMSE vs desired [m]"),
+                      ("rmse_position_settled_m", "settled position RMSE (t >= settle_s) [m]")):
+        click.echo(f"{what}:")
+        click.echo(f"{'scenario':<22}" + "".join(f"{h:>{width}}" for h in heads))
+        for s in SCENARIOS:
+            cells = []
+            for c, p in cols:
+                r = cell.get((s, c, p))
+                v = None if r is None else r.get(key)
+                cells.append(f"{'-':>{width}}" if r is None else f"{'DIVERGED':>{width}}"
+                             if r["diverged"] else f"{'n/a':>{width}}" if v is None
+                             else f"{v:{width}.4f}")
+            click.echo(f"{s:<22}" + "".join(cells))
+        click.echo("")
+    for p in PROFILES:
+        if res["missing"].get(p):
+            click.echo(f"not in the {p} profile yet: {', '.join(res['missing'][p])}")
+    for p, claims in res["claims"].items():
+        click.echo(f"claims, {p} profile:")
+        for c in claims:
+            click.echo(f"  {c['id']}: {c['verdict']:<14} {c['claim']}")
+    click.echo(f"wrote {out}/ ({res['flights']} flights; report.html, claims.md, metrics.csv, "
+               f"figures/) in {res['wall_s']:.1f} s")
 
 
 @cli.command()

@@ -24,6 +24,14 @@ Conventions shared by the rules:
   comparisons is available is "not evaluated", and a claim with some unavailable comparisons
   cannot "hold" (at best "partly").
 - "Lower" is strict: a tie is not a win.
+
+Profiles (issue 10): ``evaluate_claims(rows, profile="paper")`` / ``profile="tuned"`` judges
+the same five claims on one profile's flights only (rows whose ``profile`` is that one; a row
+without the key counts as "paper"), and only on the paper's four stacks (the se3 reference
+row is left out). A claim that needs a stack the profile does not have (yet) in
+:data:`quadmrac.control.stacks.STACKS_BY_PROFILE`, read at call time, is "not evaluated" and
+its evidence names the missing stack(s). :func:`claims_markdown` takes one result list (one
+table) or a dict profile -> results (one table per profile).
 """
 
 from __future__ import annotations
@@ -459,39 +467,99 @@ def _c5(table) -> dict:
 
 
 # ----- API -----------------------------------------------------------------------------------
-def evaluate_claims(rows: list[dict]) -> list[dict]:
+#: The stacks each claim needs (a profile without one of them: "not evaluated").
+NEEDS = {"C1": CONTROLLERS, "C2": CONTROLLERS, "C3": CONTROLLERS, "C4": NN_STACKS,
+         "C5": (ONLINE,)}
+_RULES = {"C1": RULE_C1, "C2": RULE_C2, "C3": RULE_C3, "C4": RULE_C4, "C5": RULE_C5}
+
+
+def rows_of_profile(rows, profile: str) -> list[dict]:
+    """The rows of ``profile``'s flights of the paper's four stacks (no profile key: paper)."""
+    return [r for r in rows if (r.get("profile") or "paper") == profile
+            and r.get("controller") in CONTROLLERS]
+
+
+def _not_available(claim: Claim, profile: str, absent) -> dict:
+    needs = NEEDS[claim.id]
+    return _result(claim, NOT_EVALUATED, _RULES[claim.id],
+                   f"not evaluated: the claim needs {', '.join(needs)}, and the {profile} "
+                   f"profile has no {', '.join(absent)} stack yet",
+                   {"profile": profile, "unavailable_stacks": list(absent)})
+
+
+def evaluate_claims(rows: list[dict], profile: str | None = None) -> list[dict]:
     """The verdict of every claim in :data:`CLAIMS`, in order, from the flights' metrics.
 
     ``rows``: one metrics dict per flight (keys of :mod:`quadmrac.analysis.metrics`; ``None`` stands
-    for NaN as in the JSON files). Raises ``ValueError`` if a row lacks its scenario or
-    controller name or two rows are the same (scenario, controller) pair.
+    for NaN as in the JSON files). ``profile``: None judges every row given; "paper" or
+    "tuned" judges that profile's rows of the four stacks only, and a claim that needs a
+    stack the profile does not have is "not evaluated" (module docstring). Raises
+    ``ValueError`` if a row lacks its scenario or controller name, two rows are the same
+    (scenario, controller) pair, or the profile is unknown.
     """
-    table = _table(list(rows))
-    return [_c1(table), _c2(table), _c3(table), _c4(table), _c5(table)]
+    rows = list(rows)
+    absent: tuple = ()
+    if profile is not None:
+        from ..control.stacks import STACKS_BY_PROFILE
+
+        if profile not in STACKS_BY_PROFILE:
+            raise ValueError(f"unknown profile '{profile}': allowed are "
+                             f"{', '.join(STACKS_BY_PROFILE)}")
+        absent = tuple(c for c in CONTROLLERS if c not in STACKS_BY_PROFILE[profile])
+        rows = rows_of_profile(rows, profile)
+    table = _table(rows)
+    out = []
+    for claim, judge in zip(CLAIMS, (_c1, _c2, _c3, _c4, _c5)):
+        lacking = [c for c in NEEDS[claim.id] if c in absent]
+        out.append(_not_available(claim, profile, lacking) if lacking else judge(table))
+    return out
 
 
 def _md_cell(text) -> str:
     return " ".join(str(text).split()).replace("|", "\\|")
 
 
-def claims_markdown(results: list[dict]) -> str:
-    """A Markdown page with one table row per claim: id, claim, verdict, evidence, rule."""
+def _md_table(results: list[dict]) -> list[str]:
+    lines = ["| id | claim | verdict | evidence | rule |", "|---|---|---|---|---|"]
+    for r in results:
+        claim = r["claim"] + (f" ({r['source']})" if r.get("source") else "")
+        lines.append("| " + " | ".join(_md_cell(v) for v in (
+            r["id"], claim, f"**{r['verdict']}**", r["evidence"], r["rule"])) + " |")
+    return lines
+
+
+PROFILE_NOTES = {
+    "paper": "the laws and numbers as printed in the paper (frozen)",
+    "tuned": "the same architecture, designed to track (`quadmrac.control.tuned`)",
+}
+
+
+def claims_markdown(results) -> str:
+    """A Markdown page with one table row per claim: id, claim, verdict, evidence, rule.
+
+    ``results``: one list of :func:`evaluate_claims` results (one table), or a dict profile ->
+    results (one table per profile, under a heading naming the profile).
+    """
     lines = [
         "# The paper's claims, tested",
         "",
         "Verdicts are computed from the flights' metrics by the rule in the last column "
         "(`quadmrac.analysis.claims`).",
         "",
-        "| id | claim | verdict | evidence | rule |",
-        "|---|---|---|---|---|",
     ]
-    for r in results:
-        claim = r["claim"] + (f" ({r['source']})" if r.get("source") else "")
-        lines.append("| " + " | ".join(_md_cell(v) for v in (
-            r["id"], claim, f"**{r['verdict']}**", r["evidence"], r["rule"])) + " |")
-    return "\n".join(lines) + "\n"
+    if isinstance(results, dict):
+        lines[-1:-1] = ["", "The same five claims are judged once per profile, each on that "
+                        "profile's flights of lqr, mrac, nnmrac-offline and nnmrac-online "
+                        "(the se3 reference row is not used by any claim)."]
+        for profile, res in results.items():
+            lines += [f"## Profile `{profile}`", ""]
+            if profile in PROFILE_NOTES:
+                lines += [f"Profile {profile}: {PROFILE_NOTES[profile]}.", ""]
+            lines += _md_table(res) + [""]
+        return "\n".join(lines).rstrip("\n") + "\n"
+    return "\n".join(lines + _md_table(results)) + "\n"
 
 
-def save_claims(path, results: list[dict]) -> None:
+def save_claims(path, results) -> None:
     """Write :func:`claims_markdown` of ``results`` to ``path`` (claims.md), atomically."""
     atomic_write_text(path, claims_markdown(results))

@@ -1,19 +1,27 @@
 """Flying the paper's experiment matrix (section IV, :mod:`.matrix`) and `quadmrac reproduce`.
 
 Every scenario (helical, main, main-matched, main-unmatched-fast, main-unmatched-slow) is
-flown with every controller stack (lqr, mrac, nnmrac-offline, nnmrac-online): 20 flights,
-spread over worker processes. The compiled kernels are built (or loaded from Numba's cache)
-in the parent before the workers start, so the workers do not compile again.
+flown with the paper's four stacks (lqr, mrac, nnmrac-offline, nnmrac-online) in each profile
+(:data:`.matrix.PROFILES`: ``paper`` and ``tuned``; a profile flies those of the four it has
+at run time, :func:`.matrix.controllers_for`), plus the reference stack ``se3`` once per
+scenario (:data:`.matrix.REFERENCE`, the same law in both profiles): today 5 x (4 + 2 + 1) = 35
+flights, spread over worker processes. The compiled kernels are built (or loaded from
+Numba's cache) in the parent, for every (stack, profile) flown, before the workers start, so
+the workers do not compile again. The figures are drawn in worker processes too.
 
 Outputs (folder ``results`` by default), written into a temporary sibling folder and renamed
 into place at the end:
     metrics.csv        one row per flight, the keys of metrics.json (lists spread into _x/_y/_z
-                       or _1.._4 columns)
+                       or _1.._4 columns), ``profile`` among them; the paper block, the tuned
+                       block, then the se3 reference rows
     metrics.json       the same rows as JSON
-    figures/           fig13..fig26 (the paper's figures, flown with nnmrac-online, the
-                       paper's proposed controller) and cmp_* comparison figures (all four
-                       controllers on one plot per scenario)
-    claims.md          each claim of the paper with a verdict computed from the metrics
+    figures/           fig13..fig26 (the paper's figures in the paper profile, flown with
+                       nnmrac-online, the paper's proposed controller) and tuned_fig13..
+                       tuned_fig26 (the same in the tuned profile, flown with its
+                       nnmrac-online if it has one, else its mrac); cmp_* and tuned_cmp_*
+                       comparison figures (a profile's stacks and se3 on one plot per scenario)
+    claims.md          each claim of the paper with a verdict computed from the metrics, one
+                       table per profile
     report.html        one self-contained page with all of the above
 """
 
@@ -34,7 +42,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..io import atomic_write_text, check_output_dir, new_output_dir, publish_output_dir
-from .matrix import CONTROLLERS, PAPER_FIGURES, PROPOSED, SCENARIOS
+from .matrix import (CONTROLLERS, PAPER_FIGURES, PROFILES, PROPOSED, REFERENCE, SCENARIOS,
+                     controllers_for, figure_controller, matrix_jobs, missing_for)
 from .metrics import flight_metrics, metrics_to_json
 
 QUICK_DURATION = 8.0  # s, for --quick
@@ -46,6 +55,7 @@ class Flight:
     controller: str
     duration: float | None
     weights: str | None
+    profile: str = "paper"
 
 
 def _fly_one(job: Flight):
@@ -53,26 +63,46 @@ def _fly_one(job: Flight):
     from ..sim.simulate import simulate
 
     sc = load_scenario(job.scenario)
-    log = simulate(sc, job.controller, duration=job.duration, weights=job.weights)
+    log = simulate(sc, job.controller, duration=job.duration, weights=job.weights,
+                   profile=job.profile)
     return flight_metrics(log, sc.params.w_max), log
 
 
-def warm_up(weights=None) -> None:
-    """Compile (or load from cache) every kernel once, in this process."""
+def warm_up(weights=None, stacks=None) -> None:
+    """Compile (or load from cache) every kernel once, in this process.
+
+    ``stacks``: the (controller, profile) pairs to fly for 0.1 s; default: every pair of the
+    matrix (:func:`.matrix.matrix_jobs`), the tuned laws and se3 included.
+    """
     from ..world.scenario import load_scenario
     from ..sim.simulate import simulate
 
+    if stacks is None:
+        stacks = [(c, p) for _, c, p in matrix_jobs(scenarios=SCENARIOS[:1])]
     sc = load_scenario("helical")
-    for c in ("lqr", "mrac", PROPOSED):
-        simulate(sc, c, duration=0.1, weights=weights)
+    for c, p in dict.fromkeys(stacks):
+        simulate(sc, c, duration=0.1, weights=weights, profile=p)
+
+
+def _pool(jobs: int):
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork") if sys.platform != "win32" else None
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
 
 
 def run_matrix(scenarios=SCENARIOS, controllers=CONTROLLERS, duration=None, weights=None,
-               jobs: int | None = None, progress=None):
-    """Fly every (scenario, controller); returns (rows, logs) in matrix order."""
+               jobs: int | None = None, progress=None, profiles=PROFILES,
+               reference: bool = True):
+    """Fly every (scenario, controller, profile) of :func:`.matrix.matrix_jobs`.
+
+    Returns (rows, logs): the metrics dicts in matrix order and the flight logs keyed by
+    (scenario, controller, profile).
+    """
     jobs = jobs or os.cpu_count() or 1
-    todo = [Flight(s, c, duration, weights) for s in scenarios for c in controllers]
-    warm_up(weights)
+    todo = [Flight(s, c, duration, weights, p)
+            for s, c, p in matrix_jobs(scenarios, controllers, profiles, reference)]
+    warm_up(weights, [(j.controller, j.profile) for j in todo])
     results = []
     if jobs == 1:
         for job in todo:
@@ -80,17 +110,14 @@ def run_matrix(scenarios=SCENARIOS, controllers=CONTROLLERS, duration=None, weig
             if progress:
                 progress(1)
     else:
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if sys.platform != "win32" else None
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with _pool(jobs) as pool:
             futures = [pool.submit(_fly_one, job) for job in todo]
             for f in futures:
                 results.append(f.result())
                 if progress:
                     progress(1)
     rows = [r[0] for r in results]
-    logs = {(j.scenario, j.controller): r[1] for j, r in zip(todo, results)}
+    logs = {(j.scenario, j.controller, j.profile): r[1] for j, r in zip(todo, results)}
     return rows, logs
 
 
@@ -118,45 +145,104 @@ def metrics_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def make_figures(logs: dict, outdir: Path) -> list[tuple[str, str]]:
+_KINDS = ("path", "position", "quaternion", "control", "error")
+_FIGURE_LOGS: dict = {}  # the logs of make_figures, inherited by its forked workers
+
+
+def _draw(spec) -> str:
     from . import plots
 
+    keys, kind, title, path = spec
+    draw = {"path": plots.plot_path_3d, "position": plots.plot_position_tracking,
+            "quaternion": plots.plot_quaternion_tracking, "control": plots.plot_control_effort,
+            "error": plots.plot_position_error}[kind]
+    fig = draw([_FIGURE_LOGS[k] for k in keys], title=title)
+    return str(plots.save_figure(fig, path))
+
+
+def figure_specs(logs: dict, outdir: Path) -> list[tuple]:
+    """What :func:`make_figures` draws: (log keys, kind, title, path, caption) per figure."""
+    outdir = Path(outdir)
+    keys = list(logs)
+    scenarios = sorted({k[0] for k in keys}, key=SCENARIOS.index)
+    profiles = [p for p in PROFILES if any(k[2] == p and k[1] in CONTROLLERS for k in keys)]
+    specs = []
+    for prof in profiles:
+        prefix = "" if prof == "paper" else f"{prof}_"
+        have = [c for c in CONTROLLERS if any(k[1:] == (c, prof) for k in keys)]
+        fig_ctrl = figure_controller(prof, have)
+        missing = [c for c in missing_for(prof)] if prof != "paper" else []
+        note = ""
+        if fig_ctrl != PROPOSED:
+            note = (f"; flown with {prof} {fig_ctrl}, since the {prof} profile has no "
+                    f"{PROPOSED} yet (the paper's figure shows {PROPOSED})")
+        for num, scen, kind, caption in PAPER_FIGURES:
+            if scen not in scenarios:
+                continue
+            if kind == "error":
+                sel = [(scen, c, prof) for c in have if (scen, c, prof) in logs]
+                who = f"all {prof} controllers" if prof != "paper" else "all controllers"
+                extra = (f"; the {prof} profile has no {', '.join(missing)} yet"
+                         if missing else "")
+            else:
+                sel = [(scen, fig_ctrl, prof)]
+                who = fig_ctrl if prof == "paper" else f"{prof} {fig_ctrl}"
+                extra = note
+            if not all(k in logs for k in sel) or not sel:
+                continue
+            title = textwrap.fill(f"Fig. {num} ({scen}, {who}): {caption}", 80)
+            how = "reproduced" if prof == "paper" else f"flown in the {prof} profile"
+            specs.append((sel, kind, title, outdir / f"{prefix}fig{num:02d}_{scen}_{kind}.png",
+                          f"Figure {num} of the paper, {how}: {caption} "
+                          f"[scenario {scen}, {who}{extra}]."))
+        for scen in scenarios:
+            sel = [(scen, c, prof) for c in have if (scen, c, prof) in logs]
+            sel += [k for k in keys if k[0] == scen and k[1] == REFERENCE]
+            names = [c if p == prof else f"{c} (reference)" for _, c, p in sel]
+            for kind in ("position", "error", "control"):
+                specs.append((sel, kind,
+                              f"Comparison on {scen} ({prof} profile): {kind}, all controllers",
+                              outdir / f"{prefix}cmp_{scen}_{kind}.png",
+                              f"Comparison figure (no paper counterpart), {prof} profile: "
+                              f"{kind} on {scen}, {', '.join(names)}."))
+    return specs
+
+
+def make_figures(logs: dict, outdir: Path, jobs: int | None = 1) -> list[tuple[str, str]]:
+    """Draw the figures of :func:`figure_specs` (in ``jobs`` forked processes); returns
+    (path, caption) pairs. ``logs`` is keyed by (scenario, controller, profile)."""
+    from . import plots  # noqa: F401  (imported once here, inherited by the forked workers)
+
+    outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    kinds = {"path": plots.plot_path_3d, "position": plots.plot_position_tracking,
-             "quaternion": plots.plot_quaternion_tracking, "control": plots.plot_control_effort,
-             "error": plots.plot_position_error}
-    scenarios = sorted({s for s, _ in logs}, key=SCENARIOS.index)
-    controllers = sorted({c for _, c in logs}, key=CONTROLLERS.index)
-    figs = []
-    for num, scen, kind, caption in PAPER_FIGURES:
-        if scen not in scenarios:
-            continue
-        if kind == "error":
-            sel = [logs[(scen, c)] for c in controllers]
-            who = "all controllers"
+    specs = figure_specs(logs, outdir)
+    draws = [(sel, kind, title, path) for sel, kind, title, path, _ in specs]
+    jobs = jobs or os.cpu_count() or 1
+    _FIGURE_LOGS.clear()
+    _FIGURE_LOGS.update(logs)
+    try:
+        if jobs == 1 or sys.platform == "win32":
+            paths = [_draw(d) for d in draws]
         else:
-            ctrl = PROPOSED if PROPOSED in controllers else controllers[-1]
-            sel = [logs[(scen, ctrl)]]
-            who = ctrl
-        fig = kinds[kind](sel, title=textwrap.fill(f"Fig. {num} ({scen}, {who}): {caption}", 80))
-        path = plots.save_figure(fig, outdir / f"fig{num:02d}_{scen}_{kind}.png")
-        figs.append((str(path), f"Figure {num} of the paper, reproduced: {caption} "
-                                f"[scenario {scen}, {who}]."))
-    for scen in scenarios:
-        sel = [logs[(scen, c)] for c in controllers]
-        for kind in ("position", "error", "control"):
-            fig = kinds[kind](sel, title=f"Comparison on {scen}: {kind}, all controllers")
-            path = plots.save_figure(fig, outdir / f"cmp_{scen}_{kind}.png")
-            figs.append((str(path), f"Comparison figure (no paper counterpart): {kind} on "
-                                    f"{scen}, {', '.join(controllers)}."))
-    return figs
+            with _pool(jobs) as pool:
+                paths = list(pool.map(_draw, draws, chunksize=2))
+    finally:
+        _FIGURE_LOGS.clear()
+    return [(p, spec[4]) for p, spec in zip(paths, specs)]
 
 
 def check_inputs(out, weights=None) -> Path:
-    """Fail early, before any output or progress bar: the weights and the output folder."""
+    """Fail early, before any output or progress bar: the weights (the paper's, and those of
+    every other profile's neural stacks in the matrix) and the output folder."""
+    from ..control.stacks import get_stack
     from ..learning.loader import load_weights
+    from ..sim.simulate import _networks  # what a flight loads: the stack's profile's networks
 
     load_weights(weights)
+    for p in PROFILES:
+        neural = [c for c in controllers_for(p) if get_stack(c, p).neural]
+        if p != "paper" and neural:
+            _networks(get_stack(neural[0], p), weights)
     return check_output_dir(out, "report.html")
 
 
@@ -171,12 +257,13 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
     t0 = time.perf_counter()
     duration = QUICK_DURATION if quick else None
     rows, logs = run_matrix(duration=duration, weights=weights, jobs=jobs, progress=progress)
+    missing = {p: list(missing_for(p)) for p in PROFILES}
     tmp = new_output_dir(out)
     try:
         atomic_write_text(tmp / "metrics.csv", metrics_csv(rows))
         atomic_write_text(tmp / "metrics.json", metrics_to_json(rows))
-        figures = make_figures(logs, tmp / "figures")
-        claims = evaluate_claims(rows)
+        figures = make_figures(logs, tmp / "figures", jobs=jobs)
+        claims = {p: evaluate_claims(rows, profile=p) for p in PROFILES}
         save_claims(tmp / "claims.md", claims)
         wall = time.perf_counter() - t0
         nets = load_weights(weights)
@@ -186,7 +273,9 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
                 "quick": quick,
                 "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "wall_s": wall,
                 "machine": f"{platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}",
-                "weights": str(weights or "shipped")}
+                "weights": str(weights or "shipped"),
+                "profiles": {p: list(controllers_for(p)) for p in PROFILES},
+                "not_in_profile": missing, "reference": REFERENCE}
         scen = [load_scenario(s).describe() for s in SCENARIOS]
         figures = [(str(tmp / "figures" / Path(p).name), c) for p, c in figures]
         build_report(tmp, rows, claims, figures, scen, meta)
@@ -195,4 +284,5 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return {"rows": rows, "claims": claims, "wall_s": wall, "out": str(out)}
+    return {"rows": rows, "claims": claims, "wall_s": wall, "out": str(out),
+            "flights": len(rows), "missing": missing}

@@ -28,6 +28,18 @@ compare all four. The ablation stacks of :mod:`quadmrac.control.stacks` are not 
 scenario in IV-A..IV-C (path, position, quaternion, control), one per case in IV-D (error).
 A figure of kind ``error`` shows every controller, the others show :data:`PROPOSED`
 (:func:`quadmrac.analysis.experiments.make_figures` draws them).
+
+Profiles (:data:`PROFILES`, issue 10): the matrix is flown in both profiles of
+:data:`quadmrac.control.stacks.STACKS_BY_PROFILE`, ``paper`` (the laws as printed, frozen) and
+``tuned`` (the same architecture designed to track). A profile flies those of
+:data:`CONTROLLERS` that it has *at run time* (:func:`controllers_for`; the tuned NN stacks
+are not built yet, :func:`missing_for` names them). :data:`REFERENCE` (``se3``, the field's
+geometric SE(3) baseline, the same law in both profiles) is flown once per scenario, under
+:data:`REFERENCE_PROFILE`, as the reference row; it is not one of the paper's stacks and no
+claim uses it. :func:`matrix_jobs` lists every (scenario, controller, profile) flight in
+the order of the outputs: the paper block, the tuned block, then the reference rows.
+:func:`figure_controller` is the stack a profile's figs 13-24 are flown with
+(:data:`PROPOSED` if the profile has it, else its ``mrac``).
 """
 
 from __future__ import annotations
@@ -64,3 +76,48 @@ PAPER_FIGURES = [
     (26, "main-unmatched-slow", "error",
      "Tracking performance for slowly varying disturbance for case-2 (d = sin 0.03t)"),
 ]
+
+PROFILES = ("paper", "tuned")
+REFERENCE = "se3"
+REFERENCE_PROFILE = "paper"  # the same law in both profiles: flown once
+FALLBACK_FIGURE_CONTROLLER = "mrac"
+
+
+def _table(profile: str) -> dict:
+    from ..control.stacks import STACKS_BY_PROFILE
+
+    if profile not in STACKS_BY_PROFILE:
+        raise ValueError(f"unknown profile '{profile}': allowed are "
+                         f"{', '.join(STACKS_BY_PROFILE)}")
+    return STACKS_BY_PROFILE[profile]
+
+
+def controllers_for(profile: str, controllers=CONTROLLERS) -> tuple:
+    """Those of ``controllers`` that ``profile`` has now (read at call time), in order."""
+    table = _table(profile)
+    return tuple(c for c in controllers if c in table)
+
+
+def missing_for(profile: str, controllers=CONTROLLERS) -> tuple:
+    """Those of ``controllers`` that ``profile`` does not have (yet)."""
+    table = _table(profile)
+    return tuple(c for c in controllers if c not in table)
+
+
+def figure_controller(profile: str, available=None) -> str:
+    """The stack of a profile's figs 13-24: :data:`PROPOSED` if there, else ``mrac``."""
+    available = controllers_for(profile) if available is None else tuple(available)
+    if PROPOSED in available:
+        return PROPOSED
+    if FALLBACK_FIGURE_CONTROLLER in available:
+        return FALLBACK_FIGURE_CONTROLLER
+    return available[-1]
+
+
+def matrix_jobs(scenarios=SCENARIOS, controllers=CONTROLLERS, profiles=PROFILES,
+                reference: bool = True) -> list[tuple[str, str, str]]:
+    """Every (scenario, controller, profile) flight of the matrix, in output order."""
+    jobs = [(s, c, p) for p in profiles for s in scenarios for c in controllers_for(p, controllers)]
+    if reference:
+        jobs += [(s, REFERENCE, REFERENCE_PROFILE) for s in scenarios]
+    return jobs

@@ -6,9 +6,12 @@ URIs, no script, no font, no external reference of any kind, and a Content-Secur
 (``default-src 'none'; img-src data:; style-src 'unsafe-inline'``) that makes the browser
 refuse any request the page might still try. Every piece of text is HTML-escaped.
 
-Sections: summary (what was run and the headline table of rmse_position_m /
-rmse_position_settled_m / rmse_model_following_m per scenario x controller), claims (verdicts of
-:func:`quadmrac.analysis.claims.evaluate_claims`, coloured), full metrics tables (one row per flight),
+Sections: summary (what was run and the headline table: per scenario, one line per stack
+with its rmse_position_m / rmse_position_settled_m / rmse_model_following_m in the paper and the
+tuned profile side by side, and the ``se3`` reference line), claims (verdicts of
+:func:`quadmrac.analysis.claims.evaluate_claims`, coloured, one table per profile when
+``claims`` is a dict profile -> results), full metrics tables (one row per flight, with its
+profile),
 figures with captions, scenario definitions (each ``Scenario.describe()`` dict) and
 provenance (software version, seed, command, date, machine, wall time).
 """
@@ -25,8 +28,8 @@ import shlex
 from pathlib import Path
 
 from .. import __version__
-from .claims import VERDICTS
-from .matrix import CONTROLLERS, SCENARIOS
+from .claims import PROFILE_NOTES, VERDICTS
+from .matrix import CONTROLLERS, PROFILES, REFERENCE, SCENARIOS, missing_for
 from ..io import atomic_write_text
 from .metrics import METRIC_KEYS
 
@@ -47,7 +50,7 @@ METRIC_GROUPS = (
     ("Run", ("duration_s", "flown_s", "wall_s", "diverged", "diverged_time_s",
              "diverged_reason")),
 )
-_ID_KEYS = ("scenario", "controller")
+_ID_KEYS = ("scenario", "controller", "profile")
 _VERDICT_CLASS = {v: "v-" + v.replace(" ", "-") for v in VERDICTS}
 
 CSS = """
@@ -65,6 +68,9 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: now
 td.best { font-weight: bold; background: #e6f4ea; }
 td.id { white-space: nowrap; }
 td.diverged, tr.diverged td { color: #8a1c1c; }
+tr.reference td, tr.reference th.stack { font-style: italic; background: #f3f0fa; }
+td.absent { color: #777; font-style: italic; }
+tr.scenario-start > * { border-top: 2px solid #888; }
 .scroll { overflow-x: auto; }
 .verdict { font-weight: bold; white-space: nowrap; }
 .v-holds { background: #cdebd3; }
@@ -119,111 +125,226 @@ def _order(names, preferred) -> list[str]:
     return [n for n in preferred if n in seen] + sorted(n for n in seen if n not in preferred)
 
 
+def _profile(row) -> str:
+    """A row's profile; a row without one is a paper row."""
+    return str(row.get("profile") or "paper")
+
+
+def _profiles(rows) -> list[str]:
+    """The profiles of the rows of the paper's stacks, in :data:`PROFILES` order."""
+    return _order([_profile(r) for r in rows if r.get("controller") != REFERENCE], PROFILES)
+
+
 def _flight_key(row):
-    """Sort key of a flight: the paper's scenario and controller order, then by name."""
+    """Sort key of a flight: profile (the reference rows last), then the paper's scenario and
+    controller order, then by name."""
     sc, ctrl = str(row.get("scenario", "")), str(row.get("controller", ""))
+    prof = _profile(row)
+    pi = (len(PROFILES) + 1 if ctrl == REFERENCE else
+          PROFILES.index(prof) if prof in PROFILES else len(PROFILES))
     si = SCENARIOS.index(sc) if sc in SCENARIOS else len(SCENARIOS)
     ci = CONTROLLERS.index(ctrl) if ctrl in CONTROLLERS else len(CONTROLLERS)
-    return (si, sc, ci, ctrl)
+    return (pi, prof, si, sc, ci, ctrl)
+
+
+def _missing_in(profile: str) -> tuple:
+    try:
+        return missing_for(profile)
+    except ValueError:
+        return ()
+
+
+def _claims_by_profile(claims) -> dict:
+    """``claims`` as a dict profile -> results (a plain list: one block, key None)."""
+    if isinstance(claims, dict):
+        return {k: list(v) for k, v in claims.items()}
+    return {None: list(claims)} if claims else {}
 
 
 # ----- sections ------------------------------------------------------------------------------
 def _summary(rows, claims, meta) -> str:
     scenarios = _order([str(r.get("scenario")) for r in rows], SCENARIOS)
-    controllers = _order([str(r.get("controller")) for r in rows], CONTROLLERS)
+    controllers = _order([str(r.get("controller")) for r in rows
+                          if r.get("controller") != REFERENCE], CONTROLLERS)
+    profiles = _profiles(rows)
+    refs = [r for r in rows if r.get("controller") == REFERENCE]
     diverged = [r for r in rows if r.get("diverged")]
-    counts = {v: sum(1 for c in claims if c.get("verdict") == v) for v in VERDICTS}
+    by_prof = _claims_by_profile(claims)
     out = ['<section id="summary"><h2>Summary</h2>']
+    parts = []
+    for p in profiles:
+        own = [r for r in rows if _profile(r) == p and r.get("controller") != REFERENCE]
+        names = _order([str(r.get("controller")) for r in own], CONTROLLERS)
+        parts.append(f"{len(own)} in the {_e(p)} profile ({_e(', '.join(names))})")
+    if refs:
+        parts.append(f"{len(refs)} of the reference stack {_e(REFERENCE)} (the same law in "
+                     "both profiles, flown once per scenario)")
     out.append(
         f"<p>{len(rows)} flights: {len(scenarios)} scenarios ({_e(', '.join(scenarios))}) "
-        f"&times; {len(controllers)} controllers ({_e(', '.join(controllers))}). "
+        f"&times; {len(controllers)} controllers ({_e(', '.join(controllers))})"
+        + (": " + "; ".join(parts) if len(profiles) > 1 or refs else "") + ". "
         f"{len(diverged)} diverged"
-        + (": " + _e(", ".join(f"{r.get('scenario')}/{r.get('controller')}" for r in diverged))
+        + (": " + _e(", ".join(f"{r.get('scenario')}/{r.get('controller')}"
+                               + (f" ({_profile(r)})" if len(profiles) > 1 else "")
+                               for r in diverged))
            if diverged else "")
         + ".</p>")
-    if claims:
-        out.append("<p>Claims: " + ", ".join(
+    for p in profiles:
+        absent = [c for c in _missing_in(p) if c in CONTROLLERS]
+        if absent:
+            out.append(f"<p>Not available in the {_e(p)} profile yet: "
+                       f"{_e(', '.join(absent))} (not flown; claims that need them are not "
+                       "evaluated there).</p>")
+    for prof, cl in by_prof.items():
+        if not cl:
+            continue
+        counts = {v: sum(1 for c in cl if c.get("verdict") == v) for v in VERDICTS}
+        label = "Claims" if prof is None else f"Claims, {_e(prof)} profile"
+        anchor = "#claims" if prof is None else f"#claims-{_e(prof)}"
+        out.append(f"<p>{label}: " + ", ".join(
             f'<span class="verdict {_VERDICT_CLASS[v]}">{counts[v]} {_e(v)}</span>'
-            for v in VERDICTS if counts[v]) + f" (of {len(claims)}; "
-            '<a href="#claims">details</a>).</p>')
+            for v in VERDICTS if counts[v]) + f" (of {len(cl)}; "
+            f'<a href="{anchor}">details</a>).</p>')
     if meta.get("command"):
         out.append(f"<p>Command: <code>{_e(_command_text(meta['command']))}</code></p>")
-    out.append(_headline(rows, scenarios, controllers))
+    out.append(_headline(rows, scenarios, controllers, profiles))
     out.append("</section>")
     return "\n".join(out)
 
 
-def _headline(rows, scenarios, controllers) -> str:
-    cell = {(str(r.get("scenario")), str(r.get("controller"))): r for r in rows}
-    keys = ("rmse_position_m", "rmse_position_settled_m", "rmse_model_following_m")
+_HEAD_KEYS = ("rmse_position_m", "rmse_position_settled_m", "rmse_model_following_m")
+
+
+def _is_finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _cells(r, best) -> list[str]:
+    tds = []
+    for key in _HEAD_KEYS:
+        if r is None:
+            tds.append('<td class="num">&ndash;</td>')
+            continue
+        v = r.get(key)
+        cls = ["num"]
+        text = _num(v)
+        if r.get("diverged"):
+            cls.append("diverged")
+            t = r.get("diverged_time_s")
+            text += " (diverged" + (f" at {_num(t)} s" if not _is_nan(t) else "") + ")"
+        elif best is not None and best.get(key) is not None and v == best[key]:
+            cls.append("best")
+        tds.append(f'<td class="{" ".join(cls)}">{_e(text)}</td>')
+    return tds
+
+
+def _headline(rows, scenarios, controllers, profiles=None) -> str:
+    profiles = profiles or ["paper"]
+    cell = {(str(r.get("scenario")), str(r.get("controller")), _profile(r)): r
+            for r in rows if r.get("controller") != REFERENCE}
+    ref = {str(r.get("scenario")): r for r in rows if r.get("controller") == REFERENCE}
+    absent = {p: set(_missing_in(p)) for p in profiles}
     settles = {_num(r.get("settle_s")) for r in rows if not _is_nan(r.get("settle_s"))}
     window = (f"t &gt;= {_e(next(iter(settles)))} s" if len(settles) == 1
               else "t &gt;= each flight's settle_s")
-    out = ['<h3>Headline: RMS error [m] per scenario and controller</h3>',
+    side = (" in the " + " and the ".join(_e(p) for p in profiles) + " profile side by side"
+            if len(profiles) > 1 else "")
+    out = [f'<h3>Headline: RMS error [m] per scenario and controller{side}</h3>',
            '<p class="small">pos = rmse_position_m (against the desired trajectory), settled = '
            f"rmse_position_settled_m (the same over the settled part of the flight, {window}, "
            "n/a if it flew less), mf = rmse_model_following_m (against the reference-model "
            "output, the error of the paper's figs 25-26). Bold: the lowest pos, settled and "
-           "mf of the row, among flights that did not diverge.</p>",
+           "mf of a scenario within a profile, among that profile's flights of the paper's "
+           "stacks that did not diverge."
+           + (f" The {_e(REFERENCE)} line is the reference: the field's geometric SE(3) "
+              "tracking law, not one of the paper's stacks, the same law in both profiles; "
+              "it is flown once per scenario and its numbers are shown under each profile."
+              if ref else "") + "</p>",
            '<div class="scroll"><table class="headline" id="headline-table"><thead><tr>'
-           '<th rowspan="2">scenario</th>']
-    out += [f'<th colspan="{len(keys)}">{_e(c)}</th>' for c in controllers]
-    out.append("</tr><tr>" + "<th>pos</th><th>settled</th><th>mf</th>" * len(controllers)
+           '<th rowspan="2">scenario</th><th rowspan="2">controller</th>']
+    out += [f'<th colspan="{len(_HEAD_KEYS)}">{_e(p)}</th>' for p in profiles]
+    out.append("</tr><tr>" + "<th>pos</th><th>settled</th><th>mf</th>" * len(profiles)
                + "</tr></thead>")
     out.append("<tbody>")
     for sc in scenarios:
         best = {}
-        for key in keys:
-            vals = [r.get(key) for c in controllers if (r := cell.get((sc, c))) is not None
-                    and not r.get("diverged") and isinstance(r.get(key), (int, float))
-                    and math.isfinite(r.get(key))]
-            best[key] = min(vals) if vals else None
-        tds = [f"<th>{_e(sc)}</th>"]
-        for c in controllers:
-            r = cell.get((sc, c))
-            for key in keys:
-                if r is None:
-                    tds.append('<td class="num">&ndash;</td>')
-                    continue
-                v = r.get(key)
-                cls = ["num"]
-                text = _num(v)
-                if r.get("diverged"):
-                    cls.append("diverged")
-                    t = r.get("diverged_time_s")
-                    text += " (diverged" + (f" at {_num(t)} s" if not _is_nan(t) else "") + ")"
-                elif best[key] is not None and v == best[key]:
-                    cls.append("best")
-                tds.append(f'<td class="{" ".join(cls)}">{_e(text)}</td>')
-        out.append("<tr>" + "".join(tds) + "</tr>")
+        for p in profiles:
+            best[p] = {}
+            for key in _HEAD_KEYS:
+                vals = [r.get(key) for c in controllers if (r := cell.get((sc, c, p)))
+                        is not None and not r.get("diverged") and _is_finite_number(r.get(key))]
+                best[p][key] = min(vals) if vals else None
+        lines = list(controllers) + ([REFERENCE] if sc in ref else [])
+        for i, c in enumerate(lines):
+            is_ref = c == REFERENCE
+            attrs = []
+            if i == 0:
+                attrs.append("scenario-start")
+            if is_ref:
+                attrs.append("reference")
+            tds = []
+            if i == 0:
+                tds.append(f'<th rowspan="{len(lines)}">{_e(sc)}</th>')
+            label = (f"{c} (reference, same law in both profiles)" if is_ref else c)
+            tds.append(f'<th class="stack">{_e(label)}</th>')
+            for p in profiles:
+                if is_ref:
+                    tds += _cells(ref[sc], None)
+                elif (sc, c, p) in cell:
+                    tds += _cells(cell[(sc, c, p)], best[p])
+                elif c in absent[p]:
+                    tds.append(f'<td class="absent" colspan="{len(_HEAD_KEYS)}">not in the '
+                               f"{_e(p)} profile yet</td>")
+                else:
+                    tds += _cells(None, None)
+            cls = f' class="{" ".join(attrs)}"' if attrs else ""
+            out.append(f"<tr{cls}>" + "".join(tds) + "</tr>")
     out.append("</tbody></table></div>")
     return "\n".join(out)
 
 
-def _claims_section(claims) -> str:
-    out = ['<section id="claims"><h2>Claims</h2>',
-           "<p>Each claim of the paper, restated; its verdict is computed from the metrics by "
-           "the rule in the last column (<code>quadmrac.analysis.claims</code>). Legend: "
-           + " ".join(f'<span class="verdict {_VERDICT_CLASS[v]}">{_e(v)}</span>'
-                      for v in VERDICTS) + ".</p>"]
-    if not claims:
-        out.append("<p>No claim was evaluated.</p></section>")
-        return "\n".join(out)
-    out.append('<div class="scroll"><table class="claims" id="claims-table"><thead><tr>'
-               "<th>id</th><th>claim</th><th>verdict</th><th>evidence</th><th>rule</th>"
-               "</tr></thead><tbody>")
+def _claims_table(claims, prof) -> list[str]:
+    suffix = "" if prof is None else f"-{prof}"
+    out = [f'<div class="scroll"><table class="claims" id="claims-table{_e(suffix)}"><thead><tr>'
+           "<th>id</th><th>claim</th><th>verdict</th><th>evidence</th><th>rule</th>"
+           "</tr></thead><tbody>"]
     for c in claims:
         v = str(c.get("verdict", ""))
         cls = _VERDICT_CLASS.get(v, "")
         src = c.get("source")
         claim = _e(c.get("claim", "")) + (f' <span class="small">({_e(src)})</span>'
                                           if src else "")
-        out.append(f'<tr id="claim-{_e(c.get("id", ""))}"><td>{_e(c.get("id", ""))}</td>'
+        out.append(f'<tr id="claim{_e(suffix)}-{_e(c.get("id", ""))}">'
+                   f'<td>{_e(c.get("id", ""))}</td>'
                    f"<td>{claim}</td>"
                    f'<td class="verdict {cls}">{_e(v)}</td>'
                    f"<td>{_e(c.get('evidence', ''))}</td>"
                    f'<td class="small">{_e(c.get("rule", ""))}</td></tr>')
-    out.append("</tbody></table></div></section>")
+    out.append("</tbody></table></div>")
+    return out
+
+
+def _claims_section(claims) -> str:
+    by_prof = _claims_by_profile(claims)
+    out = ['<section id="claims"><h2>Claims</h2>',
+           "<p>Each claim of the paper, restated; its verdict is computed from the metrics by "
+           "the rule in the last column (<code>quadmrac.analysis.claims</code>)"
+           + ("; the same five claims are judged once per profile, on that profile's flights "
+              "of the paper's four stacks (the reference row is used by none)"
+              if any(p is not None for p in by_prof) else "")
+           + ". Legend: "
+           + " ".join(f'<span class="verdict {_VERDICT_CLASS[v]}">{_e(v)}</span>'
+                      for v in VERDICTS) + ".</p>"]
+    if not any(by_prof.values()):
+        out.append("<p>No claim was evaluated.</p></section>")
+        return "\n".join(out)
+    for prof, cl in by_prof.items():
+        if prof is not None:
+            note = PROFILE_NOTES.get(prof, "").replace("`", "")
+            out.append(f'<h3 id="claims-{_e(prof)}">Profile {_e(prof)}</h3>'
+                       + (f'<p class="small">{_e(note)}</p>' if note else ""))
+        out += _claims_table(cl, prof)
+    out.append("</section>")
     return "\n".join(out)
 
 
@@ -244,7 +365,7 @@ def _metrics_section(rows) -> str:
             continue
         out.append(f"<h3>{_e(title)}</h3>")
         out.append('<div class="scroll"><table class="metrics"><thead><tr>'
-                   "<th>scenario</th><th>controller</th>"
+                   "<th>scenario</th><th>controller</th><th>profile</th>"
                    + "".join(f"<th>{_e(k)}</th>" for k in keys))
         if title == "Run":
             out.append("<th>flown_s / wall_s</th>")
@@ -252,7 +373,8 @@ def _metrics_section(rows) -> str:
         for r in rows:
             cls = ' class="diverged"' if r.get("diverged") else ""
             tds = [f'<td class="id">{_e(r.get("scenario", ""))}</td>',
-                   f'<td class="id">{_e(r.get("controller", ""))}</td>']
+                   f'<td class="id">{_e(r.get("controller", ""))}</td>',
+                   f'<td class="id">{_e(r.get("profile", ""))}</td>']
             for k in keys:
                 v = r.get(k)
                 num = isinstance(v, (int, float, list, tuple)) or v is None
@@ -380,7 +502,7 @@ def render_report(rows: list[dict], claims: list[dict], figures: list[tuple[str,
                   scenarios: list[dict], meta: dict) -> str:
     """The text of the report page (see the module docstring and :func:`build_report`)."""
     rows = list(rows)
-    claims = list(claims)
+    claims = dict(claims) if isinstance(claims, dict) else list(claims)
     title = meta.get("title", "quadmrac: reproduction of the NN-MRAC quadrotor paper")
     parts = [
         "<!DOCTYPE html>",
@@ -409,7 +531,7 @@ def build_report(out_dir, rows: list[dict], claims: list[dict],
     """Write ``out_dir/report.html``, one self-contained page, atomically; return its path.
 
     ``rows``: the flights' metrics dicts; ``claims``: :func:`quadmrac.analysis.claims.evaluate_claims`
-    results; ``figures``: (PNG path, caption) pairs, the caption naming the paper's figure
+    results, or a dict profile -> such results (one claims table per profile); ``figures``: (PNG path, caption) pairs, the caption naming the paper's figure
     number; ``scenarios``: ``Scenario.describe()`` dicts; ``meta``: provenance, with the keys
     ``version`` (default: this package's), ``seed``, ``command`` (str or argv list), ``date``
     (default: now, UTC), ``machine`` (default: ``platform.platform()`` and CPU count),
