@@ -246,6 +246,20 @@ def check_inputs(out, weights=None) -> Path:
     return check_output_dir(out, "report.html")
 
 
+def _other_network_seeds(weights) -> dict:
+    """{"networks_<profile>": training seed} of the other profiles' neural stacks flown."""
+    from ..control.stacks import get_stack
+    from ..sim.simulate import _networks
+
+    out = {}
+    for p in PROFILES:
+        neural = [c for c in controllers_for(p) if get_stack(c, p).neural]
+        if p != "paper" and neural:
+            nets = _networks(get_stack(neural[0], p), weights)
+            out[f"networks_{p}"] = nets["position_meta"].get("seed")
+    return out
+
+
 def reproduce(out="results", quick: bool = False, jobs: int | None = None, weights=None,
               progress=None, command: str = "quadmrac reproduce") -> dict:
     """Run the experiment matrix and write every output; returns a summary dict."""
@@ -269,7 +283,8 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
         nets = load_weights(weights)
         meta = {"version": __version__, "command": command,
                 "seed": {"scenarios": {s: load_scenario(s).seed for s in SCENARIOS},
-                         "networks": nets["position_meta"].get("seed")},
+                         "networks": nets["position_meta"].get("seed"),
+                         **_other_network_seeds(weights)},
                 "quick": quick,
                 "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "wall_s": wall,
                 "machine": f"{platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}",
