@@ -114,6 +114,7 @@ def test_figure_specs_both_profiles(monkeypatch, tmp_path):
         (matrix.FAST, c, "tuned") for c in ("lqr", "mrac")]
     sel, _, _, _, caption = by_name["tuned_cmp_main_position.png"]
     assert sel[-1] == ("main", "se3", "paper") and "se3 (reference)" in caption
+    assert "se3 (reference)" in by_name["cmp_main_position.png"][4]
 
 
 def test_warm_up_flies_every_stack_of_the_matrix(monkeypatch):

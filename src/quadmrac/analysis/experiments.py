@@ -198,7 +198,7 @@ def figure_specs(logs: dict, outdir: Path) -> list[tuple]:
         for scen in scenarios:
             sel = [(scen, c, prof) for c in have if (scen, c, prof) in logs]
             sel += [k for k in keys if k[0] == scen and k[1] == REFERENCE]
-            names = [c if p == prof else f"{c} (reference)" for _, c, p in sel]
+            names = [f"{c} (reference)" if c == REFERENCE else c for _, c, _ in sel]
             for kind in ("position", "error", "control"):
                 specs.append((sel, kind,
                               f"Comparison on {scen} ({prof} profile): {kind}, all controllers",
