@@ -65,19 +65,24 @@ def fly(scenario, controller, out, duration, seed, no_figures, weights, profile)
               show_default=True, help="Folder for the networks (.npz + .json) and figures.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--no-figures", is_flag=True)
-def train(out, seed, no_figures) -> None:
+@click.option("--profile", type=click.Choice(["paper", "tuned"]), default="paper",
+              show_default=True, help="Which loop the networks are trained for (the tuned "
+              "profile's networks: docs/neural-tuned.md).")
+def train(out, seed, no_figures, profile) -> None:
     """Regenerate every network: FFNN-MRAC position and the RNN-STR attitude networks."""
     from tqdm import tqdm
 
-    from .learning.training import N_EXCITATION_FLIGHTS, train_all
+    from .learning.training import N_EXCITATION_FLIGHTS, N_TUNED_FLIGHTS, train_all
 
     if seed < 0:
         raise UsageError(f"--seed must be an integer >= 0, got {seed}")
     from .io import check_output_dir
 
     check_output_dir(out, "position_ffnn.json")
-    with tqdm(total=N_EXCITATION_FLIGHTS + 3, desc="training", unit="step") as bar:
-        summary = train_all(out, seed=seed, progress=bar.update, figures=not no_figures)
+    n_flights = N_TUNED_FLIGHTS if profile == "tuned" else N_EXCITATION_FLIGHTS
+    with tqdm(total=n_flights + 3, desc="training", unit="step") as bar:
+        summary = train_all(out, seed=seed, progress=bar.update, figures=not no_figures,
+                            profile=profile)
     fmt = lambda v: f"{v:11.3e}" if isinstance(v, (int, float)) else f"{'-':>11}"  # noqa: E731
     click.echo(f"{'network':<22} {'train MSE':>11} {'val MSE':>11} {'test MSE':>11}")
     for name, meta in summary.items():
@@ -88,7 +93,7 @@ def train(out, seed, no_figures) -> None:
             plant = name.replace("_ctrl", "_plant")
             click.echo(f"{plant:<22} {fmt(meta['plant_train_mse'])} {fmt(meta['plant_val_mse'])}"
                        f" {fmt(meta['plant_test_mse'])}  (one-step prediction)")
-            click.echo(f"{name:<22} tracking RMSE vs eq. 53 with the true eq. 27 in the loop: "
+            click.echo(f"{name:<22} tracking RMSE vs the reference model, true eq. 27 in the loop: "
                        f"{meta['test_rmse_true']:.3e}")
     click.echo(f"wrote {out}/")
 

@@ -26,6 +26,11 @@ mostly below 0.0005, so the threshold blocked nearly every update. The step is n
 output with respect to the weights, so that ``ONLINE_LEARNING_RATE`` is the fraction of the
 way to the target the output moves in one update (0.5: half way). A fixed rate in weight
 units overshot the target tenfold for inputs near the edge of the training range.
+
+Tuned profile (``OFFLINE_TUNED``, ``ONLINE_TUNED`` and the ablations ``ZERO_TUNED``,
+``TEACHER_TUNED``; law id 5, :func:`position_tick_tuned`; docs/neural-tuned.md): the tuned
+MRAC's shaped command, matched gains and tilt limit; the tuned MRAC laws always run as the
+teacher, and a 21-input network is residual (teacher's parameters + a bounded learned change).
 """
 
 from __future__ import annotations
@@ -35,8 +40,9 @@ from numba import njit
 
 from ..learning.networks import ffnn_forward_one, ffnn_online_update_one
 from . import mrac
-from .conversion import convert
-from .law import CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, REF_P, REF_V, REF_YAW, Law, LawSpec, axis_names, make_law
+from .conversion import convert, convert_limited
+from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, REF_A, REF_J, REF_P, REF_V, REF_YAW, Law, LawSpec,
+                  axis_names, make_law)
 
 N_IN, N_OUT, N_HIDDEN = 12, 9, 10
 INPUT_NAMES = [f"{ax}_{n}" for ax in "xyz" for n in ("cmd_err", "vel", "mf_err", "vel_des")]
@@ -211,3 +217,156 @@ OFFLINE = LawSpec("nnmrac-offline", 2, OUT_ATTITUDE, build_offline, position_tic
                   "FFNN-MRAC position (offline-trained, frozen)", neural=True)
 ONLINE = LawSpec("nnmrac-online", 2, OUT_ATTITUDE, build_online, position_tick, _LOG, log_into,
                  "FFNN-MRAC position updated online (eq. 54-55)", neural=True)
+
+
+# ----- tuned profile (docs/neural-tuned.md) ---------------------------------------------------
+# The network gives the tuned MRAC's parameters (mrac.position_tick_tuned: shaped command,
+# matched gains, tilt limit). The tuned MRAC adaptation laws always run beside it (the
+# teacher, in the law's state after the axis states); modes (cfg): 0 offline (network output
+# used), 1 online (network output used, weights follow the teacher past the dead zone), 2
+# ablation: parameters 0 (the network is not used), 3 ablation: the teacher's parameters.
+# Inputs: the 12 features (with the shaped command r in place of p_d) and, for a network with
+# 21 inputs, the teacher's 9 parameters (the integrator states the 12 features cannot see);
+# such a network is residual: parameters = teacher's + network output (trained on the change
+# the teacher makes over the next TUNED_LEAD_S seconds, learning/training.py), so that outside
+# its training range it adds a bounded correction to the tuned MRAC instead of replacing it
+# (its inputs are held inside the training range, its change inside the targets' range).
+# Online, the output follows the teacher past the dead zone as in the paper profile.
+MODE_OFFLINE, MODE_ONLINE, MODE_ZERO, MODE_TEACHER = 0, 1, 2, 3
+N_IN_TUNED = 21
+_C_TUNED = mrac.N_AX_CFG + 21 + 4  # after the nominal parameters and [c_v, c_a, c_j, tan_tilt]
+
+
+def features_tuned(r, pos, vel, pos_ref, vel_des, teacher=None) -> np.ndarray:
+    """Inputs of the tuned network for arrays (n, 3) each (+ teacher (n, 9)): (n, 12 or 21)."""
+    x = features(r, vel_des, pos, vel, pos_ref)
+    return x if teacher is None else np.concatenate([x, teacher], axis=1)
+
+
+@njit(cache=True)
+def position_tick_tuned(law, x, ref, out):
+    """Tuned NN-MRAC on x, y, z then the conversion with the tuned tilt limit."""
+    cfg, st, w = law.cfg, law.state, law.work
+    n_in, n_h, n_out = law.icfg[0], law.icfg[1], law.icfg[2]
+    mode = int(cfg[_C_TUNED])
+    lr = cfg[_C_TUNED + 1]
+    o = _C_TUNED + 2
+    x_min, x_max = cfg[o:o + n_in], cfg[o + n_in:o + 2 * n_in]
+    y_min, y_max = cfg[o + 2 * n_in:o + 2 * n_in + n_out], cfg[o + 2 * n_in + n_out:o + 2 * n_in + 2 * n_out]
+    s = _S_NET
+    W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
+    b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
+    s2 = s + n_h * n_in + n_h
+    W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
+    b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+    xin, yout, err = w[0:n_in], w[n_in:n_in + n_out], w[n_in + n_out:n_in + 2 * n_out]
+    uv = w[n_in + 2 * n_out:n_in + 2 * n_out + 3]
+    rr = w[n_in + 2 * n_out + 3:n_in + 2 * n_out + 6]
+    axes = st[:3 * N_STATE].reshape((3, N_STATE))
+    pc = mrac.N_AX_CFG
+    c_v, c_a, c_j, tan_tilt = cfg[pc + 21], cfg[pc + 22], cfg[pc + 23], cfg[pc + 24]
+    for i in range(3):
+        st[_S_REF + i] = axes[i, mrac.S_XM]
+        rr[i] = ref[REF_P + i] + c_v * ref[REF_V + i] + c_a * ref[REF_A + i] + c_j * ref[REF_J + i]
+    # the teacher: the tuned MRAC laws (their parameters after this tick's update)
+    for i in range(3):
+        c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
+        tp = axes[i, S_TEACHER:S_TEACHER + 3]
+        s_, sdot, cmd = x[i], x[3 + i], rr[i] - x[i]
+        sig = (s_ - axes[i, mrac.S_XM]) * c[mrac.C_PB] + (sdot - axes[i, mrac.S_XM + 1]) * c[mrac.C_PB + 1]
+        h = c[mrac.C_H]
+        tp[0] = min(max(tp[0] - h * c[mrac.C_GR] * cmd * sig, c[mrac.C_KRMIN]), c[mrac.C_KRMAX])
+        tp[1] = min(max(tp[1] - h * c[mrac.C_GT] * sdot * sig, -c[mrac.C_THB]), c[mrac.C_THB])
+        tp[2] = min(max(tp[2] - h * c[mrac.C_GT + 1] * sig, -c[mrac.C_THB + 1]), c[mrac.C_THB + 1])
+    for i in range(3):
+        xin[4 * i] = rr[i] - x[i]
+        xin[4 * i + 1] = x[3 + i]
+        xin[4 * i + 2] = x[i] - axes[i, mrac.S_XM]
+        xin[4 * i + 3] = ref[REF_V + i]
+    if n_in > 12:
+        for i in range(3):
+            for k in range(3):
+                xin[12 + 3 * i + k] = axes[i, S_TEACHER + k]
+    if mode == MODE_ZERO:
+        for j in range(n_out):
+            yout[j] = 0.0
+    elif mode == MODE_TEACHER:
+        for i in range(3):
+            for k in range(3):
+                yout[3 * i + k] = axes[i, S_TEACHER + k]
+    else:
+        if n_in > 12:  # residual network: inputs held inside the training range
+            for j in range(n_in):
+                xin[j] = min(max(xin[j], x_min[j]), x_max[j])
+        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, yout)
+        if n_in > 12:  # the teacher's parameters + the network's change (within its range)
+            for i in range(3):
+                for k in range(3):
+                    j = 3 * i + k
+                    yout[j] = min(max(yout[j], y_min[j]), y_max[j]) + axes[i, S_TEACHER + k]
+    for i in range(3):
+        c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
+        kr = min(max(yout[3 * i], c[mrac.C_KRMIN]), c[mrac.C_KRMAX])
+        tsd = min(max(yout[3 * i + 1], -c[mrac.C_THB]), c[mrac.C_THB])
+        t1 = min(max(yout[3 * i + 2], -c[mrac.C_THB + 1]), c[mrac.C_THB + 1])
+        axes[i, mrac.S_KR] = kr
+        axes[i, mrac.S_TH] = tsd
+        axes[i, mrac.S_TH + 1] = t1
+        uv[i] = (c[mrac.C_KX] + kr) * (rr[i] - x[i]) - c[mrac.C_KX + 1] * x[3 + i] + tsd * x[3 + i] + t1
+        for k in range(3):
+            err[3 * i + k] = axes[i, S_TEACHER + k] - yout[3 * i + k]
+        mrac.ref_model_step(c, axes[i, mrac.S_XM:mrac.S_XM + 2], rr[i])
+    if mode == MODE_ONLINE:
+        ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,
+                               lr / _max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
+                               ONLINE_THRESHOLD)
+    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:mrac.N_AX_CFG + 21],
+                                  out[CMD_QD:CMD_QD + 4], tan_tilt)
+    out[CMD_WD:CMD_WD + 3] = 0.0
+
+
+def _build_tuned(params, dt, x0, networks, mode: int) -> Law:
+    from . import tuned
+
+    if networks is None or "position" not in networks:
+        raise ValueError("the NN-MRAC position law needs the trained networks (load_weights)")
+    net = networks["position"]
+    lr = float(networks.get("position_learning_rate", ONLINE_LEARNING_RATE))
+    x0 = np.asarray(x0, dtype=float)
+    cfg = np.concatenate([tuned.level_cfg(params, dt, "position"), [float(mode), lr],
+                          net.x_min, net.x_max, net.y_min, net.y_max])
+    axes = np.concatenate([np.concatenate([mrac.axis_initial_state((v, 0.0)), np.zeros(3)])
+                           for v in x0[:3]])  # the teacher starts at the nominal values, 0
+    state = np.concatenate([axes, x0[:3], net.W1.ravel(), net.b1, net.W2.ravel(), net.b2])
+    n_h, n_in = net.W1.shape
+    n_out = net.W2.shape[0]
+    return make_law(OFFLINE_TUNED.id, OUT_ATTITUDE, cfg, state, work_size=n_in + 2 * n_out + 6,
+                    icfg=(n_in, n_h, n_out))
+
+
+def build_offline_tuned(params, dt, x0, networks=None) -> Law:
+    return _build_tuned(params, dt, x0, networks, MODE_OFFLINE)
+
+
+def build_online_tuned(params, dt, x0, networks=None) -> Law:
+    return _build_tuned(params, dt, x0, networks, MODE_ONLINE)
+
+
+def build_zero_tuned(params, dt, x0, networks=None) -> Law:
+    return _build_tuned(params, dt, x0, networks, MODE_ZERO)
+
+
+def build_teacher_tuned(params, dt, x0, networks=None) -> Law:
+    return _build_tuned(params, dt, x0, networks, MODE_TEACHER)
+
+
+OFFLINE_TUNED = LawSpec("nnmrac-offline", 5, OUT_ATTITUDE, build_offline_tuned,
+                        position_tick_tuned, _LOG, log_into,
+                        "FFNN-MRAC position, tuned (offline-trained, frozen)", neural=True)
+ONLINE_TUNED = LawSpec("nnmrac-online", 5, OUT_ATTITUDE, build_online_tuned, position_tick_tuned,
+                       _LOG, log_into, "FFNN-MRAC position, tuned, updated online", neural=True)
+ZERO_TUNED = LawSpec("nnmrac-zero", 5, OUT_ATTITUDE, build_zero_tuned, position_tick_tuned,
+                     _LOG, log_into, "ablation: tuned NN-MRAC with parameters 0", neural=True)
+TEACHER_TUNED = LawSpec("nnmrac-teacher", 5, OUT_ATTITUDE, build_teacher_tuned,
+                        position_tick_tuned, _LOG, log_into,
+                        "ablation: tuned NN-MRAC with the teacher's parameters", neural=True)

@@ -118,14 +118,20 @@ def attitude_tick(law, x, cmd, out):
     out[1:4] = m
 
 
-def build(params, dt, x0, networks=None) -> Law:
+def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
     if networks is None or "attitude_controllers" not in networks:
         raise ValueError("the RNN-STR attitude law needs the trained networks (load_weights)")
     ctrl = networks["attitude_controllers"]
     q = mrac.initial_quaternion(x0)
     mem = np.zeros(6)
     mem[0::2] = q[1:4]  # y(k-1) = the current value, u(k-1) = 0
-    cfg = [mrac.level_cfg(params, dt, "attitude"), [float(networks["attitude_u_limit"])]]
+    if tuned_profile:  # the reference model beside the law is the tuned one (40 rad/s)
+        from . import tuned
+
+        level = tuned.level_cfg(params, dt, "attitude")
+    else:
+        level = mrac.level_cfg(params, dt, "attitude")
+    cfg = [level, [float(networks["attitude_u_limit"])]]
     cfg += [np.concatenate([c.x_min, c.x_max, c.y_min, c.y_max]) for c in ctrl]
     state = [mrac.level_state(mrac.axis_initial_state, q[1:4]), mem]
     state += [np.concatenate([c.W1.ravel(), c.b1, c.W2.ravel(), c.b2]) for c in ctrl]
@@ -143,3 +149,15 @@ ATTITUDE = LawSpec("rnnstr-att", 12, OUT_MOMENTS, build, attitude_tick,
                    ("ref_q1", "ref_q2", "ref_q3"), mrac.log_reference,
                    "RNN-STR attitude (section III-D): NARX-trained controller networks, 20 Hz",
                    neural=True, period=period)
+
+
+def build_tuned(params, dt, x0, networks=None) -> Law:
+    return build(params, dt, x0, networks, tuned_profile=True)
+
+
+# the tuned profile: the same tick; networks trained at the tuned attitude rate (200 Hz) to
+# follow the tuned attitude model (40 rad/s, zeta 0.9): learning/profiles.py, weights/tuned
+ATTITUDE_TUNED = LawSpec("rnnstr-att", 12, OUT_MOMENTS, build_tuned, attitude_tick,
+                         ATTITUDE.log_names, mrac.log_reference,
+                         "RNN-STR attitude, tuned: networks at 200 Hz following a 40 rad/s "
+                         "model", neural=True, period=period)

@@ -88,6 +88,23 @@ _TABLE = (
           "PD + feedforward position, PD attitude, gains matched to 6 / 40 rad/s", "tuned"),
     Stack("mrac", mrac.POSITION_TUNED, mrac.ATTITUDE_TUNED,
           "MRAC, shaped command, gains matched to 6 / 40 rad/s models, 60 deg tilt", "tuned"),
+    Stack("nnmrac-offline", nnmrac.OFFLINE_TUNED, rnnstr.ATTITUDE_TUNED,
+          "FFNN-MRAC position (tuned MRAC's parameters, offline-trained, frozen) + RNN-STR "
+          "attitude at 200 Hz (docs/neural-tuned.md)", "tuned"),
+    Stack("nnmrac-online", nnmrac.ONLINE_TUNED, rnnstr.ATTITUDE_TUNED,
+          "FFNN-MRAC position updated online (tuned MRAC laws as teacher) + RNN-STR attitude "
+          "at 200 Hz", "tuned"),
+    # ablations of the tuned neural stacks (docs/neural-tuned.md)
+    Stack("mrac+rnnstr-att", mrac.POSITION_TUNED, rnnstr.ATTITUDE_TUNED,
+          "ablation: tuned MRAC position + tuned RNN-STR attitude", "tuned"),
+    Stack("nnmrac-zero", nnmrac.ZERO_TUNED, rnnstr.ATTITUDE_TUNED,
+          "ablation: the tuned NN-MRAC law with the network's parameters replaced by 0",
+          "tuned"),
+    Stack("nnmrac-teacher", nnmrac.TEACHER_TUNED, rnnstr.ATTITUDE_TUNED,
+          "ablation: the tuned NN-MRAC law with the teacher's (tuned MRAC laws') parameters",
+          "tuned"),
+    Stack("nnmrac-online+mrac-att", nnmrac.ONLINE_TUNED, mrac.ATTITUDE_TUNED,
+          "ablation: online FFNN-MRAC position + tuned MRAC attitude", "tuned"),
 ) + tuple(Stack(name, law, None, law.description, prof) for prof in PROFILES
           for name, law in (("se3", SE3), ("se3-rotorpy", se3.SE3_ROTORPY)))
 STACKS_BY_PROFILE = {prof: {s.name: s for s in _TABLE if s.profile == prof} for prof in PROFILES}
@@ -139,6 +156,8 @@ def position_tick(law, x, ref, out):
         mrac.position_tick_tuned(law, x, ref, out)
     elif law.id == 4:
         lqr.position_tick_tuned(law, x, ref, out)
+    elif law.id == 5:
+        nnmrac.position_tick_tuned(law, x, ref, out)
     elif law.id == se3.SE3_ID:
         se3.tick(law, x, ref, out)
 
@@ -159,7 +178,7 @@ def position_log(law, row):
         mrac.log_reference(law, row)
     elif law.id == 1 or law.id == 3:
         mrac.log_levels(law, row)
-    elif law.id == 2:
+    elif law.id == 2 or law.id == 5:
         nnmrac.log_into(law, row)
     elif law.id == se3.SE3_ID:
         se3.log_into(law, row)

@@ -6,8 +6,10 @@ A weights folder holds, each as ``NAME.npz`` (arrays only) + ``NAME.json`` (meta
     attitude_q{1,2,3}_plant  NARX plant models of eq. 27 per axis (4 -> 10 -> 1)
     attitude_q{1,2,3}_ctrl   RNN-STR controller networks per axis (4 -> 10 -> 1)
 
-The package ships one such folder (``quadmrac/learning/weights``), made by ``quadmrac train`` with the
-default seed. Loading never unpickles (``numpy.load(allow_pickle=False)``) and checks names,
+The package ships one such folder per profile, made by ``quadmrac train`` with the default
+seed: ``quadmrac/learning/weights`` (paper) and ``quadmrac/learning/weights/tuned``
+(``quadmrac train --profile tuned``: networks for the tuned loop, docs/neural-tuned.md; its
+position network has 21 inputs, its attitude networks run at 0.005 s). Loading never unpickles (``numpy.load(allow_pickle=False)``) and checks names,
 shapes, finiteness and metadata; any problem is a one-line :class:`~quadmrac.learning.networks.WeightsError`.
 """
 
@@ -32,8 +34,20 @@ def ctrl_name(axis: str) -> str:
     return f"attitude_{axis}_ctrl"
 
 
-def shipped_dir() -> Path:
-    return Path(str(resources.files("quadmrac.learning") / "weights"))
+def shipped_dir(profile: str = "paper") -> Path:
+    """The shipped weights of a profile: ``weights`` (paper) or ``weights/tuned``."""
+    base = Path(str(resources.files("quadmrac.learning") / "weights"))
+    if profile == "paper":
+        return base
+    if profile == "tuned":
+        return base / "tuned"
+    raise WeightsError(f"unknown profile '{profile}': allowed are paper, tuned")
+
+
+def _position_inputs(profile: str) -> tuple:
+    """Allowed input counts of the position network: the paper's 12 features; tuned also 21
+    (the 12 features + the teacher's 9 parameters, control/nnmrac.py)."""
+    return (nnmrac.N_IN,) if profile == "paper" else (nnmrac.N_IN, nnmrac.N_IN_TUNED)
 
 
 def _number(meta: dict, key: str, path: Path) -> float:
@@ -43,12 +57,20 @@ def _number(meta: dict, key: str, path: Path) -> float:
     return float(v)
 
 
-def load_weights(folder=None) -> dict:
-    """Load and check every network of a weights folder (default: the shipped one)."""
-    folder = Path(folder) if folder is not None else shipped_dir()
+def load_weights(folder=None, profile: str = "paper") -> dict:
+    """Load and check every network of a weights folder (default: the shipped one of
+    ``profile``)."""
+    folder = Path(folder) if folder is not None else shipped_dir(profile)
     if not folder.is_dir():
         raise WeightsError(f"{folder}: weights folder not found")
-    pos, pos_meta = load_ffnn(folder / POSITION, (nnmrac.N_IN, nnmrac.N_HIDDEN, nnmrac.N_OUT))
+    n_ins = _position_inputs(profile)
+    pos, pos_meta = load_ffnn(folder / POSITION, (nnmrac.N_IN, nnmrac.N_HIDDEN, nnmrac.N_OUT)
+                              if len(n_ins) == 1 else None)
+    want = [(n, nnmrac.N_HIDDEN, nnmrac.N_OUT) for n in n_ins]
+    got = (pos.n_in, pos.W1.shape[0], pos.n_out)
+    if got not in want:
+        raise WeightsError(f"{folder / POSITION}.npz: network shape {got[0]}-{got[1]}-{got[2]}, "
+                           f"expected {' or '.join(f'{a}-{b}-{c}' for a, b, c in want)}")
     plants, ctrls, metas = [], [], []
     for ax in AXES:
         p, _ = load_ffnn(folder / plant_name(ax), (ATTITUDE_IN, ATTITUDE_HIDDEN, 1))
@@ -67,4 +89,5 @@ def load_weights(folder=None) -> dict:
                                                      nnmrac.ONLINE_LEARNING_RATE)),
         "attitude_plants": plants, "attitude_controllers": ctrls, "attitude_meta": metas,
         "attitude_sample_time": h, "attitude_u_limit": u_lim,
+        "profile": str(pos_meta.get("profile", profile)),
     }

@@ -15,11 +15,13 @@ y(k+1). The reference model is stepped with the same r(k): y_m(k+1) = C (Ad x_m(
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 from scipy.linalg import expm
 
-from ..control.reference import ATTITUDE_MODEL
+from ..control.reference import ATTITUDE_MODEL, ReferenceModel
 from ..control.rnnstr import H, U_LIM, rnnstr_step_into
 from ..model.params import QuadrotorParams
 from .networks import FFNN, ffnn_forward_one
@@ -40,6 +42,81 @@ EXC_GUARD = 0.89  # beyond |y_s| = 0.89 a dither pushing outward is reversed
 REF_RANGE = 1.0  # |r| <= 1
 REF_HOLD = (1.0, 4.0)  # hold time range [s]
 REF_P_EXTREME = 0.25  # share of full-swing levels in the training references
+
+
+@dataclass(frozen=True)
+class RnnstrConfig:
+    """What a profile's RNN-STR training is made of (the paper's: :data:`PAPER`).
+
+    ``h`` sample time [s], ``model`` the reference model the loop must follow, ``u_lim`` the
+    output clip [N m]; the identification excitation (``exc_*``, see :func:`plant_data`);
+    the controller-training references: ``ref_kind`` "uniform" (levels uniform in
+    +-``ref_range``, a share ``ref_p_extreme`` of full swings, :func:`random_reference`) or
+    "multiscale" (:func:`multiscale_reference`: steps of log-uniform size from
+    ``ref_small`` to ``ref_step``, levels reflected into +-``ref_range``, a share
+    ``ref_p_jump`` of fresh uniform levels), held ``ref_hold`` s;
+    ``n_ctrl`` controller-training samples."""
+
+    name: str = "paper"
+    h: float = H
+    model: ReferenceModel = ATTITUDE_MODEL
+    u_lim: float = U_LIM
+    exc_kp: float = EXC_KP
+    exc_r: float = EXC_R
+    exc_r_hold: tuple = EXC_R_HOLD
+    exc_dither: float = EXC_DITHER
+    exc_dither_hold: tuple = EXC_DITHER_HOLD
+    exc_guard: float = EXC_GUARD
+    n_plant: int = N_PLANT
+    ref_kind: str = "uniform"
+    ref_range: float = REF_RANGE
+    ref_small: float = 0.0
+    ref_hold: tuple = REF_HOLD
+    ref_p_extreme: float = REF_P_EXTREME
+    ref_step: float = 0.0
+    ref_p_jump: float = 0.0
+    n_ctrl: int = 4000
+
+
+PAPER = RnnstrConfig()
+
+
+def multiscale_reference(n: int, rng, amplitude: float, small: float, big: float, hold,
+                         h: float, p_jump: float = 0.0) -> np.ndarray:
+    """Piecewise-constant r (n,) of the amplitudes a flight's attitude command really has:
+    each new level is the previous one plus a step of random sign and log-uniform size in
+    [small, big] (reflected into +-amplitude), or with probability ``p_jump`` a fresh
+    uniform level in +-amplitude; each held a whole number of samples in hold (s)."""
+    g = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    lo = max(1, int(round(hold[0] / h)))
+    hi = max(lo, int(round(hold[1] / h)))
+    r = np.empty(n)
+    k = 0
+    level = 0.0
+    la, ls = np.log(big), np.log(small)
+    while k < n:
+        m = int(g.integers(lo, hi + 1))
+        if g.uniform() < p_jump:
+            level = g.uniform(-amplitude, amplitude)
+        else:
+            step = np.exp(g.uniform(ls, la)) * (1.0 if g.uniform() < 0.5 else -1.0)
+            level = level + step
+            if level > amplitude:
+                level = 2.0 * amplitude - level
+            elif level < -amplitude:
+                level = -2.0 * amplitude - level
+        r[k:k + m] = level
+        k += m
+    return r
+
+
+def training_reference(n: int, rng, cfg: RnnstrConfig = PAPER, extreme: bool = True):
+    """The controller-training (``extreme``) or test reference sequence of a profile."""
+    if cfg.ref_kind == "multiscale":
+        return multiscale_reference(n, rng, cfg.ref_range, cfg.ref_small, cfg.ref_step,
+                                    cfg.ref_hold, cfg.h, cfg.ref_p_jump)
+    return random_reference(n, rng, cfg.ref_range, cfg.ref_hold, cfg.h,
+                            p_extreme=cfg.ref_p_extreme if extreme else 0.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -71,9 +148,10 @@ def plant_discrete(axis: int, params: QuadrotorParams,
     return np.ascontiguousarray(e[:2, :2]), e[:2, 2].copy()
 
 
-def reference_discrete(h: float = H) -> tuple[np.ndarray, np.ndarray]:
-    """(Ad, Bd) of eq. 53 (``ATTITUDE_MODEL``), exact ZOH at h."""
-    ad, bd = ATTITUDE_MODEL.discretize(h)
+def reference_discrete(h: float = H, model: ReferenceModel = ATTITUDE_MODEL
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of eq. 53 (``ATTITUDE_MODEL``, or ``model``), exact ZOH at h."""
+    ad, bd = model.discretize(h)
     return np.ascontiguousarray(ad), np.ascontiguousarray(bd)
 
 
@@ -90,12 +168,12 @@ def _ref_sim(ad, bd, r, ym):
         ym[k + 1] = x0
 
 
-def reference_output(r, h: float = H) -> np.ndarray:
+def reference_output(r, h: float = H, model: ReferenceModel = ATTITUDE_MODEL) -> np.ndarray:
     """Output y_m (n,) of eq. 53 driven by r (n,), from rest (see the module doc)."""
     r = np.ascontiguousarray(np.asarray(r, dtype=np.float64))
     if r.ndim != 1 or r.size < 1:
         raise ValueError(f"r must be a non-empty 1-D array, got shape {r.shape}")
-    ad, bd = reference_discrete(h)
+    ad, bd = reference_discrete(h, model)
     ym = np.empty(r.size)
     _ref_sim(ad, bd, r, ym)
     return ym
@@ -167,7 +245,7 @@ def _excite(ad, bd, r, d, kp, u_lim, guard, y, u):
 
 
 def plant_data(axis: int, params: QuadrotorParams, seed, n: int = N_PLANT,
-               h: float = H) -> tuple[np.ndarray, np.ndarray]:
+               h: float = H, cfg: RnnstrConfig = PAPER) -> tuple[np.ndarray, np.ndarray]:
     """Identification data (u (n,), y (n,)) of the exact discretised eq. 27 for ``axis``.
 
     The open-loop plant integrates, so the data are taken in a stabilising loop with a
@@ -182,17 +260,18 @@ def plant_data(axis: int, params: QuadrotorParams, seed, n: int = N_PLANT,
     EXC_R < EXC_GUARD), and, since eq. 27's response to an input of one sign is monotone,
     |y| <= EXC_GUARD + U_LIM h / (2 Ca) (= 1.00 for Table 1). Start at rest. ``seed``: int or
     Generator (r first, then d). Needs Ca > 0; raises if the output leaves [-1, 1].
+    ``cfg`` gives the excitation constants of another profile (its ``h`` is passed as h).
     """
     g = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     _, ca = axis_constants(axis, params)
     if not ca > 0:
         raise ValueError(f"plant_data: axis {axis} needs rotational drag Ca > 0, got {ca!r}")
     ad, bd = plant_discrete(axis, params, h)
-    r = random_reference(n, g, EXC_R, EXC_R_HOLD, h)
-    d = _dither(n, g, EXC_DITHER, EXC_DITHER_HOLD)
+    r = random_reference(n, g, cfg.exc_r, cfg.exc_r_hold, h)
+    d = _dither(n, g, cfg.exc_dither, cfg.exc_dither_hold)
     y = np.empty(n)
     u = np.empty(n)
-    _excite(ad, bd, r, d, EXC_KP, U_LIM, EXC_GUARD, y, u)
+    _excite(ad, bd, r, d, cfg.exc_kp, cfg.u_lim, cfg.exc_guard, y, u)
     if not np.max(np.abs(y)) <= Y_LIM:
         raise RuntimeError(f"plant_data: axis {axis} output left [-1, 1] "
                            f"(max |y| = {np.max(np.abs(y)):.3f}); check the parameters")
@@ -300,19 +379,20 @@ def _check_nets(plant_net: FFNN | None, ctrl_net: FFNN) -> None:
                              f"{net.n_out}")
 
 
-def simulate_model(plant_net: FFNN, ctrl_net: FFNN, r_sequence,
-                   u_lim: float = U_LIM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def simulate_model(plant_net: FFNN, ctrl_net: FFNN, r_sequence, u_lim: float = U_LIM,
+                   cfg: RnnstrConfig = PAPER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The controller closed around the plant-model network: (y_hat, y_m, u), each (n,)."""
     _check_nets(plant_net, ctrl_net)
     r = _as_seq(r_sequence)
     y = np.empty(r.size)
     u = np.empty(r.size)
     _model_loop(*plant_net.arrays(), *ctrl_net.arrays(), r, float(u_lim), y, u)
-    return y, reference_output(r), u
+    return y, reference_output(r, cfg.h, cfg.model), u
 
 
 def evaluate_true(ctrl_net: FFNN, axis: int, params: QuadrotorParams, r_sequence,
-                  u_lim: float = U_LIM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  u_lim: float = U_LIM, cfg: RnnstrConfig = PAPER
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The controller closed around the exact discretised eq. 27: (y, y_m, u), each (n,).
 
     y = q_i of the plant, y_m the output of eq. 53 driven by the same r, u the clipped axis
@@ -320,11 +400,11 @@ def evaluate_true(ctrl_net: FFNN, axis: int, params: QuadrotorParams, r_sequence
     """
     _check_nets(None, ctrl_net)
     r = _as_seq(r_sequence)
-    ad, bd = plant_discrete(axis, params)
+    ad, bd = plant_discrete(axis, params, cfg.h)
     y = np.empty(r.size)
     u = np.empty(r.size)
     _true_loop(ad, bd, *ctrl_net.arrays(), r, float(u_lim), y, u)
-    return y, reference_output(r), u
+    return y, reference_output(r, cfg.h, cfg.model), u
 
 
 def _rmse(a, b) -> float:

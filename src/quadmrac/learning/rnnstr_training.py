@@ -2,6 +2,10 @@
 eq. 27, 53, fig. 5.
 
 One pair of networks per quaternion axis i = 0, 1, 2 (q1, q2, q3), sample time ``H`` = 0.05 s.
+Everything below is the paper profile (``cfg = PAPER``, :class:`~quadmrac.learning.rnnstr_data.
+RnnstrConfig`); another profile's ``cfg`` (learning/profiles.py, the tuned one: 200 Hz, the
+40 rad/s attitude model, references of the amplitudes the tuned flights command) changes the
+sample time, reference model, output clip, excitation and training references only.
 
 Plant (eq. 27), per axis, state [q_i, q_i']::
 
@@ -56,16 +60,16 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..control.reference import ATTITUDE_MODEL
+from ..control.reference import ATTITUDE_MODEL, ReferenceModel
 from ..control.rnnstr import AXIS_NAMES, H, U_LIM
 from ..model.params import QuadrotorParams
 from .lm import train_lm
 from .narx import narx_regressors
 from .networks import FFNN, forward, pack_params, unpack_params
 from .rnnstr_data import (
-    REF_P_EXTREME, _as_seq, _check_nets, _dither, _linear_model_loop, _linear_true_loop, _rmse,
-    axis_constants, evaluate_true, plant_data, plant_discrete, random_reference,
-    reference_output, simulate_model,
+    PAPER, RnnstrConfig, _as_seq, _check_nets, _dither, _linear_model_loop, _linear_true_loop,
+    _rmse, axis_constants, evaluate_true, plant_data, plant_discrete, reference_output,
+    simulate_model, training_reference,
 )
 from .rnnstr_loop import _linear_residuals, _LoopProblem
 
@@ -115,7 +119,7 @@ def arx_fit(u, y) -> np.ndarray:
     return theta
 
 
-def linear_init_law(arx, h: float = H) -> np.ndarray:
+def linear_init_law(arx, h: float = H, model: ReferenceModel = ATTITUDE_MODEL) -> np.ndarray:
     """Linear law c: u(k) = c0 r(k) + c1 y(k) + c2 y(k-1) + c3 u(k-1), by pole placement.
 
     For the ARX plant A(z) y = B(z) u (A = z^2 - a1 z - a2, B = b1 z + b2) the loop has the
@@ -125,9 +129,13 @@ def linear_init_law(arx, h: float = H) -> np.ndarray:
     c0 z B(z) / ((z - p)^2 z), close to eq. 53 sampled (same poles and gain).
     """
     a1, a2, b1, b2 = (float(v) for v in arx)
-    p = math.exp(-ATTITUDE_MODEL.wn * ATTITUDE_MODEL.zeta * h)
-    # D(z) = (z - p)^2 z = z^3 + d2 z^2 + d1 z + d0
-    d2, d1, d0 = -2.0 * p, p * p, 0.0
+    if model.zeta == 1.0:
+        p = math.exp(-model.wn * model.zeta * h)
+        # D(z) = (z - p)^2 z = z^3 + d2 z^2 + d1 z + d0
+        d2, d1, d0 = -2.0 * p, p * p, 0.0
+    else:  # the model's own discrete poles: z^2 - trace(Ad) z + det(Ad), times z
+        ad, _ = model.discretize(h)
+        d2, d1, d0 = -float(np.trace(ad)), float(np.linalg.det(ad)), 0.0
     # unknowns (c1, c2, c3); coefficient equations of z^2, z^1, z^0
     M = np.array([[-b1, 0.0, -1.0],
                   [-b2, -b1, a1],
@@ -141,7 +149,8 @@ def linear_init_law(arx, h: float = H) -> np.ndarray:
 
 def train_controller(plant_net: FFNN, r, seed, arx, u_lim: float = U_LIM,
                      lam_du: float = LAM_DU, init_epochs: int = 300,
-                     max_nfev: int = CTRL_MAX_NFEV, progress=None) -> tuple[FFNN, dict]:
+                     max_nfev: int = CTRL_MAX_NFEV, progress=None,
+                     cfg: RnnstrConfig = PAPER) -> tuple[FFNN, dict]:
     """Controller network trained through the FROZEN plant-model network: (net, info).
 
     ``r`` (n,) is the training reference sequence; ``arx`` = [a1, a2, b1, b2] a linear model
@@ -165,14 +174,14 @@ def train_controller(plant_net: FFNN, r, seed, arx, u_lim: float = U_LIM,
     _check_nets(plant_net, plant_net)
     r = _as_seq(r)
     g = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    ym = reference_output(r)
+    ym = reference_output(r, cfg.h, cfg.model)
     n = r.size
     pa = plant_net.arrays()
     u_lim = float(u_lim)
     y = np.empty(n)
     ua = np.empty(n)
     ul = np.empty(n)
-    c_pp = linear_init_law(arx)
+    c_pp = linear_init_law(arx, cfg.h, cfg.model)
     lin_args = (pa, r, ym, np.zeros(n), u_lim, y, ua, ul)
     e_pp = _linear_residuals(c_pp, *lin_args)
     t0 = time.perf_counter()
@@ -202,7 +211,7 @@ def train_controller(plant_net: FFNN, r, seed, arx, u_lim: float = U_LIM,
     if prob.cost(theta) > cost0:  # never worse than the start
         theta = theta0
     ctrl = unpack_params(theta, init_net)
-    y_hat, _, u = simulate_model(plant_net, ctrl, r, u_lim)
+    y_hat, _, u = simulate_model(plant_net, ctrl, r, u_lim, cfg)
     cost = prob.cost(theta)
     _say(progress, f"controller refined through the plant model: cost {cost0:.4g} -> "
                    f"{cost:.4g}, {sol.nfev} evaluations ({time.perf_counter() - t0:.1f} s)")
@@ -238,7 +247,7 @@ _S_PLANT_DATA, _S_PLANT_LM, _S_CTRL_REF, _S_CTRL_TRAIN, _S_TEST_REF = range(5)
 def train_axis(axis: int, params: QuadrotorParams, seed: int, progress=None, *,
                plant_epochs: int = PLANT_EPOCHS, init_epochs: int = 300,
                max_nfev: int = CTRL_MAX_NFEV,
-               lam_du: float = LAM_DU) -> tuple[FFNN, FFNN, dict]:
+               lam_du: float = LAM_DU, cfg: RnnstrConfig = PAPER) -> tuple[FFNN, FFNN, dict]:
     """Train the RNN-STR pair of one axis (0, 1, 2 = q1, q2, q3): (plant_net, ctrl_net, report).
 
     Deterministic for (axis, params, seed, options) on one machine and BLAS thread count.
@@ -267,7 +276,8 @@ def train_axis(axis: int, params: QuadrotorParams, seed: int, progress=None, *,
     say = (lambda m: progress(f"[{name}] {m}")) if progress is not None else None
     t_start = time.perf_counter()
 
-    u_id, y_id = plant_data(axis, params, _rng(seed, axis, _S_PLANT_DATA))
+    h, u_lim = cfg.h, cfg.u_lim
+    u_id, y_id = plant_data(axis, params, _rng(seed, axis, _S_PLANT_DATA), cfg.n_plant, h, cfg)
     plant_net, rec, X, T = train_plant(u_id, y_id, _rng(seed, axis, _S_PLANT_LM), plant_epochs)
     t_plant = time.perf_counter() - t_start
     _say(say, f"plant model: {rec.n_epochs} epochs ({rec.stop_reason}), MSE train "
@@ -276,26 +286,25 @@ def train_axis(axis: int, params: QuadrotorParams, seed: int, progress=None, *,
     arx = arx_fit(u_id, y_id)
 
     t0 = time.perf_counter()
-    r_train = random_reference(N_CTRL, _rng(seed, axis, _S_CTRL_REF),
-                               p_extreme=REF_P_EXTREME)
+    r_train = training_reference(cfg.n_ctrl, _rng(seed, axis, _S_CTRL_REF), cfg)
     ctrl_net, info = train_controller(plant_net, r_train, _rng(seed, axis, _S_CTRL_TRAIN), arx,
                                       lam_du=lam_du, init_epochs=init_epochs,
-                                      max_nfev=max_nfev, progress=say)
+                                      max_nfev=max_nfev, progress=say, u_lim=u_lim, cfg=cfg)
     t_ctrl = time.perf_counter() - t0
 
-    r_test = random_reference(N_CTRL, _rng(seed, axis, _S_TEST_REF))
-    y_hat_t, ym_t, u_hat_t = simulate_model(plant_net, ctrl_net, r_test)
-    y_true, _, u_true = evaluate_true(ctrl_net, axis, params, r_test)
-    ad, bd = plant_discrete(axis, params)
+    r_test = training_reference(cfg.n_ctrl, _rng(seed, axis, _S_TEST_REF), cfg, extreme=False)
+    y_hat_t, ym_t, u_hat_t = simulate_model(plant_net, ctrl_net, r_test, u_lim, cfg)
+    y_true, _, u_true = evaluate_true(ctrl_net, axis, params, r_test, u_lim, cfg)
+    ad, bd = plant_discrete(axis, params, h)
     y_lin = np.empty(r_test.size)
     u_lin = np.empty(r_test.size)
-    _linear_true_loop(ad, bd, np.asarray(info["linear_law"]), r_test, U_LIM, y_lin, u_lin)
+    _linear_true_loop(ad, bd, np.asarray(info["linear_law"]), r_test, u_lim, y_lin, u_lin)
     pred = forward(plant_net, X)[:, 0]
-    ym_train = reference_output(r_train)
+    ym_train = reference_output(r_train, h, cfg.model)
     t_total = time.perf_counter() - t_start
     report = {
-        "axis": int(axis), "name": name, "J": float(J), "Ca": float(ca), "h": H,
-        "u_lim": U_LIM, "seed": int(seed),
+        "axis": int(axis), "name": name, "J": float(J), "Ca": float(ca), "h": h,
+        "u_lim": u_lim, "seed": int(seed), "profile": cfg.name,
         "n_plant_samples": int(u_id.size), "n_plant_regressors": int(X.shape[0]),
         "n_plant_train": int(rec.train_ind.size), "n_plant_val": int(rec.val_ind.size),
         "n_plant_test": int(rec.test_ind.size),
@@ -318,17 +327,17 @@ def train_axis(axis: int, params: QuadrotorParams, seed: int, progress=None, *,
         "time_plant_s": t_plant, "time_ctrl_s": t_ctrl, "time_total_s": t_total,
         "figures": {
             "plant": {  # figures 7-9 (index sets pick train / validation / test)
-                "t": H * np.arange(1, X.shape[0] + 1), "u": X[:, 2].copy(),
+                "t": h * np.arange(1, X.shape[0] + 1), "u": X[:, 2].copy(),
                 "target": T[:, 0].copy(), "prediction": pred,
                 "train_ind": rec.train_ind, "val_ind": rec.val_ind, "test_ind": rec.test_ind,
                 "mse_train": rec.train_mse, "mse_val": rec.val_mse, "mse_test": rec.test_mse,
             },
             "tracking_train": {  # figure 10: plant model in the loop, training references
-                "t": H * np.arange(r_train.size), "r": r_train, "y_m": ym_train,
+                "t": h * np.arange(r_train.size), "r": r_train, "y_m": ym_train,
                 "y_hat": info["train_y_hat"], "u": info["train_u"],
             },
             "tracking_test": {  # fresh references; plant model and true eq. 27 in the loop
-                "t": H * np.arange(r_test.size), "r": r_test, "y_m": ym_t,
+                "t": h * np.arange(r_test.size), "r": r_test, "y_m": ym_t,
                 "y_hat": y_hat_t, "u_hat": u_hat_t, "y_true": y_true, "u_true": u_true,
             },
         },

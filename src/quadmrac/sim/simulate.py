@@ -40,11 +40,15 @@ def _duration(scenario, duration) -> float:
 
 
 def _networks(stack: Stack, weights):
+    """The networks a neural stack flies with: ``weights`` (a dict of load_weights, or a
+    folder), or by default the shipped networks of the stack's profile (tuned stacks: the
+    networks trained for the tuned loop, learning/weights/tuned)."""
     if not stack.neural:
         return None
     from ..learning.loader import load_weights
 
-    return weights if isinstance(weights, dict) else load_weights(weights)
+    profile = stack.profile if stack.profile in ("paper", "tuned") else "paper"
+    return weights if isinstance(weights, dict) else load_weights(weights, profile)
 
 
 def _period(law: LawSpec, rate_hz: float, nets) -> float:

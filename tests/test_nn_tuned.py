@@ -1,0 +1,128 @@
+"""The tuned NN stacks (issue 10, items 1 and 3): networks trained for the tuned loop, shipped
+in learning/weights/tuned, flown by default by the tuned stacks; docs/neural-tuned.md."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmrac.analysis.metrics import flight_metrics
+from quadmrac.control import tuned
+from quadmrac.control.stacks import get_stack
+from quadmrac.learning import loader as W
+from quadmrac.learning import rnnstr_data as D
+from quadmrac.learning import rnnstr_training as TR
+from quadmrac.learning import training as T
+from quadmrac.learning.profiles import TUNED, attitude_config
+from quadmrac.model.params import QuadrotorParams
+from quadmrac.sim.simulate import simulate
+from quadmrac.world.scenario import load_scenario
+
+P = QuadrotorParams()
+FAST = dict(plant_epochs=30, init_epochs=30, max_nfev=3)
+
+# settled position RMSE [m] measured with the shipped tuned weights (docs/neural-tuned.md)
+MEASURED = {
+    ("helical", "mrac"): 0.00273, ("helical", "nnmrac-offline"): 0.00287,
+    ("helical", "nnmrac-online"): 0.00286,
+    ("main", "mrac"): 0.00302, ("main", "nnmrac-offline"): 0.00289,
+    ("main", "nnmrac-online"): 0.00300,
+}
+
+
+@pytest.fixture(scope="module")
+def nets():
+    return W.load_weights(profile="tuned")
+
+
+def test_tuned_weights_load_and_match_the_tuned_loop(nets):
+    assert nets["attitude_sample_time"] == pytest.approx(1.0 / load_scenario("main").attitude_rate_hz)
+    assert nets["attitude_sample_time"] == TUNED.h
+    assert nets["attitude_u_limit"] == TUNED.u_lim
+    assert nets["position"].n_in == T.TUNED_POSITION_INPUTS
+    assert nets["position_meta"]["profile"] == "tuned"
+    assert all(m["profile"] == "tuned" for m in nets["attitude_meta"])
+    assert W.shipped_dir("tuned") == W.shipped_dir() / "tuned"
+    # the paper's folder is still the paper's
+    assert W.load_weights()["attitude_sample_time"] == 0.05
+
+
+def test_tuned_config():
+    assert attitude_config("paper") is D.PAPER and attitude_config("tuned") is TUNED
+    assert TUNED.model == tuned.ATTITUDE_MODEL and TUNED.h == 0.005
+    with pytest.raises(ValueError):
+        attitude_config("nope")
+
+
+def test_multiscale_reference_amplitudes():
+    r = D.training_reference(TUNED.n_ctrl, 3, TUNED)
+    steps = np.abs(np.diff(r))
+    steps = steps[steps > 0]
+    assert np.max(np.abs(r)) <= TUNED.ref_range + 1e-12
+    assert steps.min() >= TUNED.ref_small * (1 - 1e-9)
+    assert steps.max() <= TUNED.ref_step * (1 + 1e-9) + 1e-12
+    assert np.median(steps) < 0.03  # many small steps
+    assert np.array_equal(r, D.training_reference(TUNED.n_ctrl, 3, TUNED))
+
+
+@pytest.mark.parametrize("name", ["helical", "main"])
+def test_tuned_nn_stacks_fly_like_tuned_mrac(nets, name):
+    sc = load_scenario(name)
+    got = {}
+    for ctrl in ("mrac", "nnmrac-offline", "nnmrac-online"):
+        log = simulate(sc, ctrl, profile="tuned", weights=nets)
+        assert not log.diverged
+        got[ctrl] = flight_metrics(log)["rmse_position_settled_m"]
+        assert got[ctrl] == pytest.approx(MEASURED[(name, ctrl)], rel=0.02, abs=2e-5)
+        assert got[ctrl] <= 0.02
+    for ctrl in ("nnmrac-offline", "nnmrac-online"):
+        assert got[ctrl] <= 1.2 * got["mrac"]
+
+
+def test_tuned_stacks_load_the_tuned_weights_by_default():
+    sc = load_scenario("main").with_(duration=6.0)
+    a = simulate(sc, "nnmrac-offline", profile="tuned")
+    b = simulate(sc, "nnmrac-offline", profile="tuned", weights=W.shipped_dir("tuned"))
+    assert np.array_equal(a.state, b.state)
+    assert get_stack("nnmrac-offline", "tuned").attitude.period(W.load_weights(profile="tuned")) == 0.005
+
+
+def test_ablation_zero_parameters_is_worse_than_the_network(nets):
+    sc = load_scenario("main").with_(duration=30.0)
+    rm = {c: flight_metrics(simulate(sc, c, profile="tuned", weights=nets))["rmse_position_settled_m"]
+          for c in ("nnmrac-zero", "nnmrac-teacher", "nnmrac-offline")}
+    assert rm["nnmrac-offline"] < rm["nnmrac-zero"]
+    assert rm["nnmrac-offline"] <= 1.2 * rm["nnmrac-teacher"]
+
+
+def test_online_tuned_changes_the_network_offline_does_not(nets):
+    sc = load_scenario("main-unmatched-fast").with_(duration=10.0)
+    before = [a.copy() for a in nets["position"].arrays()]
+    off = simulate(sc, "nnmrac-offline", profile="tuned", weights=nets)
+    on = simulate(sc, "nnmrac-online", profile="tuned", weights=nets)
+    assert all(np.array_equal(a, b) for a, b in zip(before, nets["position"].arrays()))
+    assert not np.allclose(off.adaptive, on.adaptive)
+
+
+def test_tuned_attitude_training_is_deterministic_and_seed_dependent():
+    p1, c1, r1 = TR.train_axis(1, P, 5, cfg=TUNED, **FAST)
+    p2, c2, r2 = TR.train_axis(1, P, 5, cfg=TUNED, **FAST)
+    for a, b in zip(p1.arrays() + c1.arrays(), p2.arrays() + c2.arrays()):
+        assert np.array_equal(a, b)
+    assert r1["h"] == 0.005 and r1["profile"] == "tuned" and r1["u_lim"] == TUNED.u_lim
+    p3, c3, _ = TR.train_axis(1, P, 6, cfg=TUNED, **FAST)
+    assert not np.array_equal(c1.W1, c3.W1)
+
+
+def test_tuned_position_data_is_deterministic():
+    X1, Y1, spec = T.generate_position_data_tuned(P, 3, n_samples=500, n_flights=1)
+    X2, Y2, _ = T.generate_position_data_tuned(P, 3, n_samples=500, n_flights=1)
+    assert X1.shape == (500, 21) and Y1.shape == (500, 9)
+    assert np.array_equal(X1, X2) and np.array_equal(Y1, Y2)
+    assert spec["lead_s"] == T.TUNED_LEAD_S
+
+
+def test_shipped_tuned_attitude_networks_follow_the_tuned_model(nets):
+    for axis, meta in enumerate(nets["attitude_meta"]):
+        assert meta["h"] == 0.005
+        assert meta["test_rmse_true"] < 0.01 * meta["test_rmse_zero"] * 10
