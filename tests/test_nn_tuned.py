@@ -126,3 +126,48 @@ def test_shipped_tuned_attitude_networks_follow_the_tuned_model(nets):
     for axis, meta in enumerate(nets["attitude_meta"]):
         assert meta["h"] == 0.005
         assert meta["test_rmse_true"] < 0.01 * meta["test_rmse_zero"] * 10
+
+
+def test_online_attitude_learning_changes_weights_only_past_the_threshold(nets):
+    from quadmrac.control import rnnstr
+    from quadmrac.model.plant import hover_state
+
+    x0 = np.asarray(hover_state((0.0, 0.0, 5.0)), dtype=float)
+    law = rnnstr.build_online_tuned(P, 0.005, x0, nets)
+    n_w = law.state.size - rnnstr._S_NETS - 13
+    weights = lambda: law.state[rnnstr._S_NETS:rnnstr._S_NETS + n_w].copy()  # noqa: E731
+    cmd = np.zeros(8)
+    cmd[0], cmd[1] = P.m * P.g, 1.0
+    out = np.zeros(4)
+    w0 = weights()
+    for _ in range(5):  # q_d = q: the model-following error stays 0, below the dead zone
+        rnnstr.attitude_tick_online(law, x0, cmd, out)
+    assert np.array_equal(weights(), w0)
+    cmd[1], cmd[2] = np.cos(0.05), np.sin(0.05)  # the model moves, the (frozen) vehicle not
+    rnnstr.attitude_tick_online(law, x0, cmd, out)
+    e = law.state[rnnstr.mrac.S_XM] - x0[7]
+    assert abs(e) > rnnstr.ONLINE_THRESHOLD
+    rnnstr.attitude_tick_online(law, x0, cmd, out)
+    assert not np.array_equal(weights(), w0)
+
+
+def test_online_attitude_stack_flies(nets):
+    log = simulate(load_scenario("main").with_(duration=20.0), "nnmrac-online+online-att",
+                   profile="tuned", weights=nets)
+    assert not log.diverged
+    assert flight_metrics(log)["rmse_position_settled_m"] < 0.01
+
+
+def test_tuned_training_reproduces_the_shipped_networks():
+    from quadmrac.learning.networks import load_ffnn
+
+    net, rec, meta, _ = T.train_position(P, 0, profile="tuned")
+    shipped, smeta = load_ffnn(W.shipped_dir("tuned") / W.POSITION)
+    for a, b in zip(net.arrays(), shipped.arrays()):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    assert smeta["data"]["lead_s"] == T.TUNED_LEAD_S and smeta["profile"] == "tuned"
+    plant, ctrl, _ = TR.train_axis(1, P, 0, cfg=TUNED)
+    sp, _ = load_ffnn(W.shipped_dir("tuned") / W.plant_name("q2"))
+    sc, _ = load_ffnn(W.shipped_dir("tuned") / W.ctrl_name("q2"))
+    for a, b in zip(plant.arrays() + ctrl.arrays(), sp.arrays() + sc.arrays()):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)

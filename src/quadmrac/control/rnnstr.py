@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..learning.networks import ffnn_forward_one
+from ..learning.networks import ffnn_forward_one, ffnn_online_update_one
 from . import mrac
 from .conversion import body_moments
 from .law import CMD_QD, CMD_U1, OUT_MOMENTS, Law, LawSpec, make_law
@@ -161,3 +161,97 @@ ATTITUDE_TUNED = LawSpec("rnnstr-att", 12, OUT_MOMENTS, build_tuned, attitude_ti
                          ATTITUDE.log_names, mrac.log_reference,
                          "RNN-STR attitude, tuned: networks at 200 Hz following a 40 rad/s "
                          "model", neural=True, period=period)
+
+
+# ----- online learning of the controller networks (issue 10, item 6; docs/neural-tuned.md) ---
+# The tick of ATTITUDE plus, before each axis' step, one normalised back-propagation step on
+# the input that made u(k-1) when the model-following error e = y_m(k) - y(k) exceeds
+# ONLINE_THRESHOLD (the paper's 0.0005, section III-E): the output u(k-1) moves by
+# ONLINE_LEARNING_RATE of e_u = k1 e (k1 = 2 J wn^2, the matched attitude gain: the change of
+# u that would have removed e proportionally; eq. 27's input gain is positive). Below the
+# threshold nothing changes (a dead zone). Extra cfg after ATTITUDE's: [lr, threshold,
+# k1 (3)]; extra state after the networks: the last input of each axis (4 x 3) and a flag
+# (the first tick has no previous input). No step is taken when u(k-1) was clipped.
+ONLINE_THRESHOLD = 0.0005
+ONLINE_LEARNING_RATE = 0.01  # 0.1 made the helix (NaN) and the matched survey (28 m) diverge
+
+
+@njit(cache=True)
+def attitude_tick_online(law, x, cmd, out):
+    """:func:`attitude_tick` with online learning of the controller networks."""
+    cfg, st = law.cfg, law.state
+    n_in, n_h, n_out = law.icfg[0], law.icfg[1], law.icfg[2]
+    n_rng = 2 * n_in + 2 * n_out
+    n_w = n_h * n_in + n_h + n_out * n_h + n_out
+    c_on = _C_NETS + 3 * n_rng
+    lr, thr = cfg[c_on], cfg[c_on + 1]
+    s_on = _S_NETS + 3 * n_w
+    q = law.work[0:4]
+    mrac.measured_quaternion(x, q)
+    err = law.work[10:11]
+    if st[s_on + 12] != 0.0:
+        for i in range(3):
+            e = st[mrac.N_STATE * i + mrac.S_XM] - q[1 + i]  # y_m(k) - y(k)
+            # no step when u(k-1) was clipped: its error is not the network's to learn
+            if abs(e) > thr and abs(st[_S_MEM + 2 * i + 1]) < cfg[_C_ULIM]:
+                c = _C_NETS + i * n_rng
+                x_min, x_max = cfg[c:c + n_in], cfg[c + n_in:c + 2 * n_in]
+                y_min = cfg[c + 2 * n_in:c + 2 * n_in + n_out]
+                y_max = cfg[c + 2 * n_in + n_out:c + n_rng]
+                s = _S_NETS + i * n_w
+                W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
+                b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
+                s2 = s + n_h * n_in + n_h
+                W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
+                b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+                xp = st[s_on + 4 * i:s_on + 4 * i + 4]
+                err[0] = cfg[c_on + 2 + i] * e
+                g = _grad_norm2(W1, b1, W2, x_min, x_max, xp)
+                ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xp, err,
+                                       lr / g, 0.0)
+    for i in range(3):  # the inputs of this tick's steps, for the next tick's update
+        mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
+        st[s_on + 4 * i] = cmd[CMD_QD + 1 + i]
+        st[s_on + 4 * i + 1] = q[1 + i]
+        st[s_on + 4 * i + 2] = mem[0]
+        st[s_on + 4 * i + 3] = mem[1]
+    st[s_on + 12] = 1.0
+    attitude_tick(law, x, cmd, out)
+
+
+@njit(cache=True)
+def _grad_norm2(W1, b1, W2, x_min, x_max, x):
+    """|d yn / d theta|^2 of the normalised output of a one-output net at x."""
+    n_h, n_in = W1.shape
+    xn2 = 1.0
+    for i in range(n_in):
+        xn = 2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0
+        xn2 += xn * xn
+    g = 1.0
+    for k in range(n_h):
+        a = b1[k]
+        for i in range(n_in):
+            a += W1[k, i] * (2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0)
+        hk = np.tanh(a)
+        d = 1.0 - hk * hk
+        g += hk * hk + W2[0, k] * W2[0, k] * d * d * xn2
+    return g
+
+
+def build_online_tuned(params, dt, x0, networks=None) -> Law:
+    from . import tuned
+
+    base = build(params, dt, x0, networks, tuned_profile=True)
+    lr = float(networks.get("attitude_learning_rate", ONLINE_LEARNING_RATE))
+    k1 = [tuned.attitude_gain(params, i)[0] for i in range(3)]
+    cfg = np.concatenate([base.cfg, [lr, ONLINE_THRESHOLD], k1])
+    state = np.concatenate([base.state, np.zeros(13)])
+    return make_law(ATTITUDE_ONLINE_TUNED.id, OUT_MOMENTS, cfg, state, work_size=11,
+                    icfg=base.icfg)
+
+
+ATTITUDE_ONLINE_TUNED = LawSpec(
+    "rnnstr-att-online", 13, OUT_MOMENTS, build_online_tuned, attitude_tick_online,
+    ATTITUDE.log_names, mrac.log_reference,
+    "RNN-STR attitude, tuned, controller networks updated online past the 0.0005 dead zone",
+    neural=True, period=period)

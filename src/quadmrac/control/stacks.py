@@ -105,6 +105,9 @@ _TABLE = (
           "tuned"),
     Stack("nnmrac-online+mrac-att", nnmrac.ONLINE_TUNED, mrac.ATTITUDE_TUNED,
           "ablation: online FFNN-MRAC position + tuned MRAC attitude", "tuned"),
+    Stack("nnmrac-online+online-att", nnmrac.ONLINE_TUNED, rnnstr.ATTITUDE_ONLINE_TUNED,
+          "online FFNN-MRAC position + RNN-STR attitude whose controller networks are also "
+          "updated online (item 6)", "tuned"),
 ) + tuple(Stack(name, law, None, law.description, prof) for prof in PROFILES
           for name, law in (("se3", SE3), ("se3-rotorpy", se3.SE3_ROTORPY)))
 STACKS_BY_PROFILE = {prof: {s.name: s for s in _TABLE if s.profile == prof} for prof in PROFILES}
@@ -170,6 +173,8 @@ def attitude_tick(law, x, cmd, out):
         mrac.attitude_tick(law, x, cmd, out)
     elif law.id == 12:
         rnnstr.attitude_tick(law, x, cmd, out)
+    elif law.id == 13:
+        rnnstr.attitude_tick_online(law, x, cmd, out)
 
 
 @njit(cache=True)
@@ -186,7 +191,7 @@ def position_log(law, row):
 
 @njit(cache=True)
 def attitude_log(law, row):
-    if law.id == 10 or law.id == 12:
+    if law.id == 10 or law.id == 12 or law.id == 13:
         mrac.log_reference(law, row)
     elif law.id == 11:
         mrac.log_levels(law, row)
