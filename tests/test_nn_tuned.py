@@ -171,3 +171,22 @@ def test_tuned_training_reproduces_the_shipped_networks():
     sc, _ = load_ffnn(W.shipped_dir("tuned") / W.ctrl_name("q2"))
     for a, b in zip(plant.arrays() + ctrl.arrays(), sp.arrays() + sc.arrays()):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_weights_of_the_other_profile(tmp_path):
+    import shutil
+
+    from quadmrac.learning.networks import WeightsError
+
+    # a folder records its profile: loading it without naming the profile is the same
+    assert W.load_weights(W.shipped_dir("tuned"))["profile"] == "tuned"
+    sc = load_scenario("main").with_(duration=2.0)
+    # the paper's shipped default handed to a tuned stack (what `quadmrac fly` loads when
+    # given no --weights) means the tuned stack's own shipped networks
+    a = simulate(sc, "nnmrac-offline", profile="tuned", weights=W.load_weights())
+    b = simulate(sc, "nnmrac-offline", profile="tuned")
+    assert np.array_equal(a.state, b.state)
+    # any other folder of the other profile is refused in one line
+    shutil.copytree(W.shipped_dir("tuned"), tmp_path / "w")
+    with pytest.raises(WeightsError, match="trained for the 'tuned' profile"):
+        simulate(sc, "nnmrac-offline", profile="paper", weights=tmp_path / "w")

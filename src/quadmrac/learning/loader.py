@@ -57,12 +57,28 @@ def _number(meta: dict, key: str, path: Path) -> float:
     return float(v)
 
 
+def _declared_profile(folder: Path) -> str | None:
+    """The profile a folder's position network says it was trained for (None if unreadable:
+    load_ffnn then names the problem)."""
+    import json
+
+    try:
+        meta = json.loads((folder / f"{POSITION}.json").read_text(encoding="utf-8"))["metadata"]
+        prof = meta.get("profile")
+    except Exception:
+        return None
+    return prof if prof in ("paper", "tuned") else None
+
+
 def load_weights(folder=None, profile: str = "paper") -> dict:
     """Load and check every network of a weights folder (default: the shipped one of
-    ``profile``)."""
+    ``profile``). A folder written by ``quadmrac train`` records its profile (the metadata
+    ``profile`` of its position network); that profile, not the argument, decides its checks
+    and the returned ``"profile"``."""
     folder = Path(folder) if folder is not None else shipped_dir(profile)
     if not folder.is_dir():
         raise WeightsError(f"{folder}: weights folder not found")
+    profile = _declared_profile(folder) or profile
     n_ins = _position_inputs(profile)
     pos, pos_meta = load_ffnn(folder / POSITION, (nnmrac.N_IN, nnmrac.N_HIDDEN, nnmrac.N_OUT)
                               if len(n_ins) == 1 else None)

@@ -42,13 +42,29 @@ def _duration(scenario, duration) -> float:
 def _networks(stack: Stack, weights):
     """The networks a neural stack flies with: ``weights`` (a dict of load_weights, or a
     folder), or by default the shipped networks of the stack's profile (tuned stacks: the
-    networks trained for the tuned loop, learning/weights/tuned)."""
+    networks trained for the tuned loop, learning/weights/tuned).
+
+    Networks trained for the other profile are refused in one line, except the other
+    profile's shipped default (what a caller loads when it was given no folder): the stack's
+    own shipped networks are used instead."""
     if not stack.neural:
         return None
-    from ..learning.loader import load_weights
+    from pathlib import Path
+
+    from ..learning.loader import load_weights, shipped_dir
+    from ..learning.networks import WeightsError
 
     profile = stack.profile if stack.profile in ("paper", "tuned") else "paper"
-    return weights if isinstance(weights, dict) else load_weights(weights, profile)
+    nets = weights if isinstance(weights, dict) else load_weights(weights, profile)
+    have = nets.get("profile", "paper")
+    if have != profile:
+        folder = nets.get("folder")
+        if folder is not None and Path(folder) == shipped_dir(have):
+            return load_weights(None, profile)
+        raise WeightsError(f"{folder}: networks trained for the '{have}' profile; the "
+                           f"'{profile}' stack '{stack.name}' needs '{profile}' networks "
+                           f"(quadmrac train --profile {profile})")
+    return nets
 
 
 def _period(law: LawSpec, rate_hz: float, nets) -> float:
