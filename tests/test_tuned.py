@@ -87,7 +87,7 @@ def test_tuned_mrac_adapts_to_the_slow_disturbance():
 
 def test_profiles_are_checked():
     assert get_stack("mrac", "tuned") is STACKS_BY_PROFILE["tuned"]["mrac"]
-    with pytest.raises(UnknownControllerError, match="has no 'tuned' profile yet"):
-        get_stack("nnmrac-online", "tuned")
+    with pytest.raises(UnknownControllerError, match="has no 'paper' profile yet"):
+        get_stack("nnmrac-zero", "paper")
     with pytest.raises(UnknownControllerError, match="unknown profile 'fast'"):
         get_stack("mrac", "fast")

@@ -66,7 +66,7 @@ def axis_initial_state(x0=(0.0, 0.0)) -> np.ndarray:
     return np.concatenate([mrac.axis_initial_state(x0), np.full(3, np.nan)])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # the tick's views cost no refcount
 def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_max,
                        lr, x, pd, vd, uv, xin, yout, err):
     """One tick of the network MRAC on x, y, z: writes ``uv``; updates weights if online.
@@ -112,7 +112,7 @@ def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_m
                                ONLINE_THRESHOLD)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
 def _max_grad_norm2(W1, b1, W2, x_min, x_max, x):
     """max_j |d yn_j / d theta|^2 for the normalised outputs yn of a one-hidden-layer net."""
     n_h, n_in = W1.shape

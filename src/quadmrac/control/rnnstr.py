@@ -43,7 +43,7 @@ U_LIM = 1.1  # axis moment limit [N m]: 75 % of rated speed in eq. 18 (section I
 AXIS_NAMES = ("q1", "q2", "q3")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
 def rnnstr_step_into(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev, u_lim,
                      x_work, out_work):
     """Controller step without allocation: ``x_work`` (4,) and ``out_work`` (1,) are scratch.
@@ -63,7 +63,7 @@ def rnnstr_step_into(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
 def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev, u_lim):
     """Controller step for the flight loop: u(k) = clip(net([r, y, y_prev, u_prev]), +-u_lim).
 

@@ -277,7 +277,7 @@ def jacobian(net: FFNN, X) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
 def ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x, out):
     """Forward pass of one sample, original units in and out; writes ``out`` (n_out,).
 
@@ -298,7 +298,7 @@ def ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x, out):
         out[o] = (out[o] + 1.0) * (y_max[o] - y_min[o]) / 2.0 + y_min[o]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
 def ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x, e, lr, threshold):
     """One online back-propagation step (eq. 54-55, corrected) in place; True if it updated.
 
