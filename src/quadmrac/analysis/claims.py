@@ -40,7 +40,6 @@ import math
 import statistics
 from dataclasses import dataclass
 
-from ..io import atomic_write_text
 from ..model.params import QuadrotorParams
 from .matrix import (BASELINES, CONTROLLERS, FAST, NN_STACKS, NOMINAL_SCENARIOS, OFFLINE,
                      ONLINE, SCENARIOS, SLOW)
@@ -513,53 +512,3 @@ def evaluate_claims(rows: list[dict], profile: str | None = None) -> list[dict]:
         lacking = [c for c in NEEDS[claim.id] if c in absent]
         out.append(_not_available(claim, profile, lacking) if lacking else judge(table))
     return out
-
-
-def _md_cell(text) -> str:
-    return " ".join(str(text).split()).replace("|", "\\|")
-
-
-def _md_table(results: list[dict]) -> list[str]:
-    lines = ["| id | claim | verdict | evidence | rule |", "|---|---|---|---|---|"]
-    for r in results:
-        claim = r["claim"] + (f" ({r['source']})" if r.get("source") else "")
-        lines.append("| " + " | ".join(_md_cell(v) for v in (
-            r["id"], claim, f"**{r['verdict']}**", r["evidence"], r["rule"])) + " |")
-    return lines
-
-
-PROFILE_NOTES = {
-    "paper": "the laws and numbers as printed in the paper (frozen)",
-    "tuned": "the same architecture, designed to track (`quadmrac.control.tuned`)",
-}
-
-
-def claims_markdown(results) -> str:
-    """A Markdown page with one table row per claim: id, claim, verdict, evidence, rule.
-
-    ``results``: one list of :func:`evaluate_claims` results (one table), or a dict profile ->
-    results (one table per profile, under a heading naming the profile).
-    """
-    lines = [
-        "# The paper's claims, tested",
-        "",
-        "Verdicts are computed from the flights' metrics by the rule in the last column "
-        "(`quadmrac.analysis.claims`).",
-        "",
-    ]
-    if isinstance(results, dict):
-        lines[-1:-1] = ["", "The same five claims are judged once per profile, each on that "
-                        "profile's flights of lqr, mrac, nnmrac-offline and nnmrac-online "
-                        "(the se3 reference row is not used by any claim)."]
-        for profile, res in results.items():
-            lines += [f"## Profile `{profile}`", ""]
-            if profile in PROFILE_NOTES:
-                lines += [f"Profile {profile}: {PROFILE_NOTES[profile]}.", ""]
-            lines += _md_table(res) + [""]
-        return "\n".join(lines).rstrip("\n") + "\n"
-    return "\n".join(lines + _md_table(results)) + "\n"
-
-
-def save_claims(path, results) -> None:
-    """Write :func:`claims_markdown` of ``results`` to ``path`` (claims.md), atomically."""
-    atomic_write_text(path, claims_markdown(results))

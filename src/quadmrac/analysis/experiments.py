@@ -263,7 +263,8 @@ def _other_network_seeds(weights) -> dict:
 def reproduce(out="results", quick: bool = False, jobs: int | None = None, weights=None,
               progress=None, command: str = "quadmrac reproduce") -> dict:
     """Run the experiment matrix and write every output; returns a summary dict."""
-    from .claims import evaluate_claims, save_claims
+    from .claims import evaluate_claims
+    from .summary import save_claims, save_headline
     from .report import build_report
     from ..world.scenario import load_scenario
     from ..learning.loader import load_weights
@@ -294,6 +295,7 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
         scen = [load_scenario(s).describe() for s in SCENARIOS]
         figures = [(str(tmp / "figures" / Path(p).name), c) for p, c in figures]
         build_report(tmp, rows, claims, figures, scen, meta)
+        save_headline(tmp / "headline.md", rows, claims, meta)
         atomic_write_text(tmp / "run.json", json.dumps(meta, indent=2))
         publish_output_dir(tmp, out)
     except BaseException:

@@ -18,6 +18,8 @@ provenance (software version, seed, command, date, machine, wall time).
 
 from __future__ import annotations
 
+from importlib import resources
+
 import base64
 import datetime as _dt
 import html
@@ -28,7 +30,8 @@ import shlex
 from pathlib import Path
 
 from .. import __version__
-from .claims import PROFILE_NOTES, VERDICTS
+from .claims import VERDICTS
+from .summary import PROFILE_NOTES
 from .matrix import CONTROLLERS, PROFILES, REFERENCE, SCENARIOS, missing_for
 from ..io import atomic_write_text
 from .metrics import METRIC_KEYS
@@ -53,40 +56,7 @@ METRIC_GROUPS = (
 _ID_KEYS = ("scenario", "controller", "profile")
 _VERDICT_CLASS = {v: "v-" + v.replace(" ", "-") for v in VERDICTS}
 
-CSS = """
-body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, Helvetica, Arial, sans-serif;
-  margin: 0 auto; max-width: 1400px; padding: 1em 2em; color: #1b1b1b; background: #fff;
-  line-height: 1.4; }
-h1 { font-size: 1.7em; margin-bottom: 0.2em; }
-h2 { border-bottom: 2px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
-h3 { margin-top: 1.5em; }
-nav a { margin-right: 1em; }
-table { border-collapse: collapse; margin: 0.5em 0 1em 0; font-size: 0.9em; }
-th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; vertical-align: top; text-align: left; }
-th { background: #eef1f5; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
-td.best { font-weight: bold; background: #e6f4ea; }
-td.id { white-space: nowrap; }
-td.diverged, tr.diverged td { color: #8a1c1c; }
-tr.reference td, tr.reference th.stack { font-style: italic; background: #f3f0fa; }
-td.absent { color: #777; font-style: italic; }
-tr.scenario-start > * { border-top: 2px solid #888; }
-.scroll { overflow-x: auto; }
-.verdict { font-weight: bold; white-space: nowrap; }
-.v-holds { background: #cdebd3; }
-.v-partly { background: #fdeeb5; }
-.v-does-not-hold { background: #f6c9cc; }
-.v-not-evaluated { background: #e2e3e5; }
-table.claims td { max-width: 34em; }
-table.kv { font-size: 0.95em; margin: 0.2em 0; }
-table.kv th { background: #f6f7f9; font-weight: normal; font-family: monospace; }
-figure { margin: 1.5em 0; padding: 0.5em; border: 1px solid #ddd; display: inline-block;
-  max-width: 100%; box-sizing: border-box; }
-figure img { max-width: 100%; height: auto; display: block; }
-figcaption { margin-top: 0.4em; max-width: 60em; }
-.small { color: #555; font-size: 0.85em; }
-code, .mono { font-family: monospace; }
-"""
+CSS = resources.files(__package__).joinpath("report.css").read_text(encoding="utf-8")
 
 
 def _e(text) -> str:
