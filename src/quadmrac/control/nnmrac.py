@@ -38,7 +38,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..learning.networks import ffnn_forward_one, ffnn_online_update_one
+from ..learning.networks import (ffnn_forward_one, ffnn_online_update_one, flat_ranges,
+                                 flat_weights)
 from . import mrac
 from .conversion import convert, convert_limited
 from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, REF_A, REF_J, REF_P, REF_V, REF_YAW, Law, LawSpec,
@@ -156,14 +157,9 @@ def position_tick(law, x, ref, out):
     cfg, st, w = law.cfg, law.state, law.work
     n_in, n_h, n_out = law.icfg[0], law.icfg[1], law.icfg[2]
     o = _C_ONLINE + 2
-    x_min, x_max = cfg[o:o + n_in], cfg[o + n_in:o + 2 * n_in]
-    y_min, y_max = cfg[o + 2 * n_in:o + 2 * n_in + n_out], cfg[o + 2 * n_in + n_out:o + 2 * n_in + 2 * n_out]
+    x_min, x_max, y_min, y_max = flat_ranges(cfg, o, n_in, n_out)
     s = _S_NET
-    W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
-    b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
-    s2 = s + n_h * n_in + n_h
-    W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
-    b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+    W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
     xin, yout, err = w[0:n_in], w[n_in:n_in + n_out], w[n_in + n_out:n_in + 2 * n_out]
     uv = w[n_in + 2 * n_out:n_in + 2 * n_out + 3]
     axes = st[:3 * N_STATE].reshape((3, N_STATE))
@@ -251,14 +247,9 @@ def position_tick_tuned(law, x, ref, out):
     mode = int(cfg[_C_TUNED])
     lr = cfg[_C_TUNED + 1]
     o = _C_TUNED + 2
-    x_min, x_max = cfg[o:o + n_in], cfg[o + n_in:o + 2 * n_in]
-    y_min, y_max = cfg[o + 2 * n_in:o + 2 * n_in + n_out], cfg[o + 2 * n_in + n_out:o + 2 * n_in + 2 * n_out]
+    x_min, x_max, y_min, y_max = flat_ranges(cfg, o, n_in, n_out)
     s = _S_NET
-    W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
-    b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
-    s2 = s + n_h * n_in + n_h
-    W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
-    b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+    W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
     xin, yout, err = w[0:n_in], w[n_in:n_in + n_out], w[n_in + n_out:n_in + 2 * n_out]
     uv = w[n_in + 2 * n_out:n_in + 2 * n_out + 3]
     rr = w[n_in + 2 * n_out + 3:n_in + 2 * n_out + 6]

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..learning.networks import ffnn_forward_one, ffnn_online_update_one
+from ..learning.networks import ffnn_forward_one, ffnn_online_update_one, flat_ranges, flat_weights
 from . import mrac
 from .conversion import body_moments
 from .law import CMD_QD, CMD_U1, OUT_MOMENTS, Law, LawSpec, make_law
@@ -95,15 +95,9 @@ def attitude_tick(law, x, cmd, out):
     u_lim = cfg[_C_ULIM]
     for i in range(3):
         c = _C_NETS + i * n_rng
-        x_min, x_max = cfg[c:c + n_in], cfg[c + n_in:c + 2 * n_in]
-        y_min = cfg[c + 2 * n_in:c + 2 * n_in + n_out]
-        y_max = cfg[c + 2 * n_in + n_out:c + n_rng]
+        x_min, x_max, y_min, y_max = flat_ranges(cfg, c, n_in, n_out)
         s = _S_NETS + i * n_w
-        W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
-        b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
-        s2 = s + n_h * n_in + n_h
-        W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
-        b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+        W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
         y, r = q[1 + i], cmd[CMD_QD + 1 + i]
         mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
         v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, mem[0], mem[1],
@@ -195,15 +189,9 @@ def attitude_tick_online(law, x, cmd, out):
             # no step when u(k-1) was clipped: its error is not the network's to learn
             if abs(e) > thr and abs(st[_S_MEM + 2 * i + 1]) < cfg[_C_ULIM]:
                 c = _C_NETS + i * n_rng
-                x_min, x_max = cfg[c:c + n_in], cfg[c + n_in:c + 2 * n_in]
-                y_min = cfg[c + 2 * n_in:c + 2 * n_in + n_out]
-                y_max = cfg[c + 2 * n_in + n_out:c + n_rng]
+                x_min, x_max, y_min, y_max = flat_ranges(cfg, c, n_in, n_out)
                 s = _S_NETS + i * n_w
-                W1 = st[s:s + n_h * n_in].reshape((n_h, n_in))
-                b1 = st[s + n_h * n_in:s + n_h * n_in + n_h]
-                s2 = s + n_h * n_in + n_h
-                W2 = st[s2:s2 + n_out * n_h].reshape((n_out, n_h))
-                b2 = st[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+                W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
                 xp = st[s_on + 4 * i:s_on + 4 * i + 4]
                 err[0] = cfg[c_on + 2 + i] * e
                 g = _grad_norm2(W1, b1, W2, x_min, x_max, xp)

@@ -277,6 +277,25 @@ def jacobian(net: FFNN, X) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
+@njit(cache=True, inline="always")
+def flat_weights(a, s, n_in, n_h, n_out):
+    """(W1, b1, W2, b2) as views of a flat array from offset s (the laws' layout:
+    W1 row-major, b1, W2 row-major, b2). Inlined, so the views cost no reference counting."""
+    W1 = a[s:s + n_h * n_in].reshape((n_h, n_in))
+    b1 = a[s + n_h * n_in:s + n_h * n_in + n_h]
+    s2 = s + n_h * n_in + n_h
+    W2 = a[s2:s2 + n_out * n_h].reshape((n_out, n_h))
+    b2 = a[s2 + n_out * n_h:s2 + n_out * n_h + n_out]
+    return W1, b1, W2, b2
+
+
+@njit(cache=True, inline="always")
+def flat_ranges(a, o, n_in, n_out):
+    """(x_min, x_max, y_min, y_max) as views of a flat array from offset o."""
+    return (a[o:o + n_in], a[o + n_in:o + 2 * n_in], a[o + 2 * n_in:o + 2 * n_in + n_out],
+            a[o + 2 * n_in + n_out:o + 2 * n_in + 2 * n_out])
+
+
 @njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
 def ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x, out):
     """Forward pass of one sample, original units in and out; writes ``out`` (n_out,).
