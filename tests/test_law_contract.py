@@ -199,3 +199,48 @@ def test_builtin_ids_are_unique_and_dispatched():
             assert seen.setdefault(spec.id, spec.tick) is spec.tick
             assert stacks.BUILTIN_LAWS[spec.id] is spec.tick
             assert len(spec.log_names) > 0 and spec.log_into is not None
+
+
+@njit
+def rotor_att_tick(law, x, cmd, out):
+    out[0:4] = law.cfg[0]
+
+
+def rotor_att_build(params, dt, x0, networks=None):
+    return L.make_law(104, L.OUT_ROTORS, [np.sqrt(params.m * params.g / (4.0 * params.b))], [])
+
+
+ROTOR_ATT = LawSpec("rotor-att", 104, L.OUT_ROTORS, rotor_att_build, rotor_att_tick,
+                    period=lambda networks: 0.02)  # 50 Hz, slower than the 100 Hz position law
+
+
+def test_rotor_speed_attitude_law_slower_than_the_position_law():
+    """Position ticks between attitude ticks must not touch the rotor speeds (review: the
+    thrust once overwrote rotor 1)."""
+    sc = load_scenario("helical").with_(trajectory=hover((0.0, 0.0, 5.0)),
+                                        initial_state=tuple(hover_state((0.0, 0.0, 5.0))),
+                                        log_rate_hz=100.0)
+    log = simulate(sc, Stack("pd+rotor-att", PD_FF, ROTOR_ATT), duration=1.0)
+    w_hover = np.sqrt(sc.params.m * sc.params.g / (4 * sc.params.b))
+    assert np.allclose(log.rotor_speeds, w_hover, rtol=0, atol=1e-9)
+    assert np.allclose(log.u_cmd[:, 0], sc.params.m * sc.params.g)  # what those speeds make
+    assert np.max(np.abs(log.state[:, :3] - [0, 0, 5])) < 1e-9
+
+
+def test_moment_laws_log_no_desired_attitude():
+    log = simulate(load_scenario("helical"), "se3", duration=2.0)
+    assert np.all(np.isnan(log.q_des))
+    assert np.isnan(flight_metrics(log)["rmse_attitude"])
+
+
+def test_batch_memory_is_checked_for_the_whole_batch(monkeypatch):
+    from quadmrac.sim import simulate as S
+
+    sc = load_scenario("main").with_(duration=10.0)
+    one = S._prepare(sc, "lqr", None, None)
+    need = S._flight_bytes(one["arrays"]["ref"].shape[0], one["arrays"]["log_x"].shape[0],
+                           one["stack"])
+    monkeypatch.setattr(S, "MAX_FLIGHT_BYTES", 3 * need)
+    simulate(sc, "lqr")  # one flight fits
+    with pytest.raises(S.FlightTooLargeError, match="x 8 vehicles"):
+        simulate_batch([sc] * 8, "lqr")

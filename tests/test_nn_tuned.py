@@ -190,3 +190,18 @@ def test_weights_of_the_other_profile(tmp_path):
     shutil.copytree(W.shipped_dir("tuned"), tmp_path / "w")
     with pytest.raises(WeightsError, match="trained for the 'tuned' profile"):
         simulate(sc, "nnmrac-offline", profile="paper", weights=tmp_path / "w")
+
+
+def test_undeclared_weights_folder_is_paper_networks(tmp_path):
+    """A folder that records no profile (written before profiles existed) holds paper
+    networks: a tuned stack refuses it in one line (review: it used to fly them silently)."""
+    import shutil
+
+    from quadmrac.learning.networks import WeightsError
+
+    folder = tmp_path / "w"
+    shutil.copytree(W.shipped_dir(), folder)
+    assert W.load_weights(folder, "tuned")["profile"] == "paper"
+    with pytest.raises(WeightsError, match="trained for the 'paper' profile"):
+        simulate(load_scenario("main").with_(duration=1.0), "nnmrac-offline", profile="tuned",
+                 weights=folder)

@@ -4,7 +4,7 @@ Every scenario (helical, main, main-matched, main-unmatched-fast, main-unmatched
 flown with the paper's four stacks (lqr, mrac, nnmrac-offline, nnmrac-online) in each profile
 (:data:`.matrix.PROFILES`: ``paper`` and ``tuned``; a profile flies those of the four it has
 at run time, :func:`.matrix.controllers_for`), plus the reference stack ``se3`` once per
-scenario (:data:`.matrix.REFERENCE`, the same law in both profiles): today 5 x (4 + 2 + 1) = 35
+scenario (:data:`.matrix.REFERENCE`, the same law in both profiles): today 5 x (4 + 4 + 1) = 45
 flights, spread over worker processes. The compiled kernels are built (or loaded from
 Numba's cache) in the parent, for every (stack, profile) flown, before the workers start, so
 the workers do not compile again. The figures are drawn in worker processes too.
@@ -68,6 +68,17 @@ def _fly_one(job: Flight):
     return flight_metrics(log, sc.params.w_max), log
 
 
+def weights_for(profile: str, weights):
+    """The ``--weights`` folder for ``profile``'s stacks: the folder if it was trained for that
+    profile (a folder that records no profile holds paper networks), else None (that
+    profile's shipped networks)."""
+    if weights is None or isinstance(weights, dict):
+        return weights
+    from ..learning.loader import _declared_profile
+
+    return weights if (_declared_profile(Path(weights)) or "paper") == profile else None
+
+
 def warm_up(weights=None, stacks=None) -> None:
     """Compile (or load from cache) every kernel once, in this process.
 
@@ -81,7 +92,7 @@ def warm_up(weights=None, stacks=None) -> None:
         stacks = [(c, p) for _, c, p in matrix_jobs(scenarios=SCENARIOS[:1])]
     sc = load_scenario("helical")
     for c, p in dict.fromkeys(stacks):
-        simulate(sc, c, duration=0.1, weights=weights, profile=p)
+        simulate(sc, c, duration=0.1, weights=weights_for(p, weights), profile=p)
 
 
 def _pool(jobs: int):
@@ -100,7 +111,7 @@ def run_matrix(scenarios=SCENARIOS, controllers=CONTROLLERS, duration=None, weig
     (scenario, controller, profile).
     """
     jobs = jobs or os.cpu_count() or 1
-    todo = [Flight(s, c, duration, weights, p)
+    todo = [Flight(s, c, duration, weights_for(p, weights), p)
             for s, c, p in matrix_jobs(scenarios, controllers, profiles, reference)]
     warm_up(weights, [(j.controller, j.profile) for j in todo])
     results = []
@@ -241,8 +252,8 @@ def check_inputs(out, weights=None) -> Path:
     load_weights(weights)
     for p in PROFILES:
         neural = [c for c in controllers_for(p) if get_stack(c, p).neural]
-        if p != "paper" and neural:
-            _networks(get_stack(neural[0], p), weights)
+        if neural:
+            _networks(get_stack(neural[0], p), weights_for(p, weights))
     return check_output_dir(out, "report.html")
 
 
@@ -255,7 +266,7 @@ def _other_network_seeds(weights) -> dict:
     for p in PROFILES:
         neural = [c for c in controllers_for(p) if get_stack(c, p).neural]
         if p != "paper" and neural:
-            nets = _networks(get_stack(neural[0], p), weights)
+            nets = _networks(get_stack(neural[0], p), weights_for(p, weights))
             out[f"networks_{p}"] = nets["position_meta"].get("seed")
     return out
 
@@ -281,7 +292,7 @@ def reproduce(out="results", quick: bool = False, jobs: int | None = None, weigh
         claims = {p: evaluate_claims(rows, profile=p) for p in PROFILES}
         save_claims(tmp / "claims.md", claims)
         wall = time.perf_counter() - t0
-        nets = load_weights(weights)
+        nets = load_weights(weights_for("paper", weights))
         meta = {"version": __version__, "command": command,
                 "seed": {"scenarios": {s: load_scenario(s).seed for s in SCENARIOS},
                          "networks": nets["position_meta"].get("seed"),

@@ -240,5 +240,6 @@ def spec(gains: Se3Gains = Se3Gains(), name: str = "se3",
 
 
 SE3 = spec()
-#: RotorPy 3.0.0's law exactly (w_d = [0, 0, psi_dot], no jerk), same gains.
+#: RotorPy 3.0.0's law exactly (w_d = [0, 0, psi_dot], no jerk), RotorPy's gains (544 / 46.64 on
+#: yaw too: it flips under sin(3t) N on this vehicle, see docs/se3.md).
 SE3_ROTORPY = spec(Se3Gains(feedforward="rotorpy"), name="se3-rotorpy")

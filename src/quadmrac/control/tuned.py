@@ -10,7 +10,7 @@ derivations (docs/paper-map.md, "The tuned profile"):
    perfect model following is perfect tracking.
 2. **Bandwidth separation.** Position model wn_p = 6 rad/s, zeta 0.9 (a 1 N force at 3 rad/s
    then moves a PD loop by about 5 cm: |wn^2 - w^2 + 2 j zeta wn w| = 42 s^-2, F/m = 2.14);
-   attitude model wn_a = 40 rad/s, zeta 0.9: 6.7 x the position bandwidth, 6.3 x below the
+   attitude model wn_a = 40 rad/s, zeta 0.9: 6.7 x the position bandwidth, 15.7 x below the
    200 Hz attitude rate's Nyquist frequency (628 rad/s).
 3. **Gains matched to the reference models.** Per translational axis m s'' = u - Cd s': the
    law u = k1 (r - s) - k2 s' equals the model for k1 = m wn^2, k2 = 2 zeta wn m - Cd. Per

@@ -74,11 +74,12 @@ def load_weights(folder=None, profile: str = "paper") -> dict:
     """Load and check every network of a weights folder (default: the shipped one of
     ``profile``). A folder written by ``quadmrac train`` records its profile (the metadata
     ``profile`` of its position network); that profile, not the argument, decides its checks
-    and the returned ``"profile"``."""
+    and the returned ``"profile"``. A folder that records none was written before profiles
+    existed: it holds paper networks."""
     folder = Path(folder) if folder is not None else shipped_dir(profile)
     if not folder.is_dir():
         raise WeightsError(f"{folder}: weights folder not found")
-    profile = _declared_profile(folder) or profile
+    profile = _declared_profile(folder) or (profile if folder == shipped_dir(profile) else "paper")
     n_ins = _position_inputs(profile)
     pos, pos_meta = load_ffnn(folder / POSITION, (nnmrac.N_IN, nnmrac.N_HIDDEN, nnmrac.N_OUT)
                               if len(n_ins) == 1 else None)

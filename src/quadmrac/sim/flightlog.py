@@ -7,9 +7,11 @@ Columns (n = number of log samples):
     vel_des      (n, 3)   desired velocity [m/s]
     yaw_des      (n,)     desired yaw [rad]
     pos_ref      (n, 3)   position reference-model output x_m (eq. 38) [m]
-    q_des        (n, 4)   desired quaternion from the conversion block (eq. 44-52)
+    q_des        (n, 4)   desired quaternion from the conversion block (eq. 44-52); NaN for a
+                          stack whose position law outputs moments or rotor speeds (se3)
     q_ref        (n, 3)   attitude reference-model output (eq. 53), vector part
-    u_cmd        (n, 4)   commanded [U1..U4] (before rotor limits)
+    u_cmd        (n, 4)   commanded [U1..U4] (before rotor limits; for a law that outputs
+                          rotor speeds, the U those speeds make, eq. 18)
     u_applied    (n, 4)   what the limited rotors really apply, ground effect included
     rotor_speeds (n, 4)   [rad/s]
     force_dist   (n, 3)   world-frame disturbance force [N]

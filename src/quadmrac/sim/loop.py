@@ -66,25 +66,29 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every,
     n_log = 0
     status = 0
     k_end = n_steps
+    last = att_law.output if has_att else pos_law.output  # what reaches the rotors
+    gives_qd = pos_law.output == OUT_ATTITUDE
     for k in range(n_steps + 1):  # the last pass only logs the final state
         due = False
         if k % pos_every == 0:
             position_tick(pos_law, x, ref[k // pos_every], pcmd)
             if pos_law.output == OUT_ATTITUDE:
                 u[0] = pcmd[0]
+            elif pos_law.output == OUT_ROTORS:
+                w[:] = pcmd[:4]
             else:
                 u[:] = pcmd[:4]
             due = True
         if has_att and k % att_every == 0:
             attitude_tick(att_law, x, pcmd, acmd)
             if att_law.output == OUT_ROTORS:
-                u[:] = acmd
+                w[:] = acmd
             else:
                 u[1:4] = acmd[1:4]
             due = True
         if due:
-            if (att_law.output if has_att else pos_law.output) == OUT_ROTORS:
-                w[:] = u
+            if last == OUT_ROTORS:  # u_cmd: what those rotor speeds make (nominal, eq. 18)
+                controls_from_rotor_speeds(w, p_nom, u)
             else:
                 rotor_speeds_from_controls(u, p_nom, w)
         if not static:
@@ -95,8 +99,8 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every,
             position_log(pos_law, log_pos[i])
             if has_att:
                 attitude_log(att_law, log_att[i])
-            for c in range(4):
-                log_qd[i, c] = pcmd[CMD_QD + c]
+            for c in range(4):  # NaN for a law with no desired attitude (moments, rotors)
+                log_qd[i, c] = pcmd[CMD_QD + c] if gives_qd else np.nan
             log_ucmd[i] = u
             controls_from_rotor_speeds(w, p, uapp)
             f = ground_effect_factor(x[2], p)

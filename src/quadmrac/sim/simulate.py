@@ -25,7 +25,21 @@ from ..world.world import make_world
 from . import loop
 from .flightlog import FlightLog
 
-MAX_FLIGHT_BYTES = int(os.environ.get("QUADMRAC_MAX_FLIGHT_BYTES", 2 * 1024**3))
+def _max_bytes() -> int:
+    raw = os.environ.get("QUADMRAC_MAX_FLIGHT_BYTES", "")
+    if not raw:
+        return 2 * 1024**3
+    try:
+        v = float(raw)
+    except ValueError:
+        v = float("nan")
+    if not (v > 0 and v < float("inf")):
+        raise ValueError(f"environment variable QUADMRAC_MAX_FLIGHT_BYTES must be a number of "
+                         f"bytes > 0, got {raw!r}")
+    return int(v)
+
+
+MAX_FLIGHT_BYTES = _max_bytes()
 
 
 class FlightTooLargeError(ValueError):
@@ -75,13 +89,20 @@ def _log_width(law: LawSpec | None) -> int:
     return max(len(law.log_names), 1) if law is not None else 1
 
 
-def _check_size(n_pos: int, n_log: int, stack: Stack, duration: float) -> None:
+def _flight_bytes(n_pos: int, n_log: int, stack: Stack) -> int:
     per_log = 8 * (N_STATE + 4 + 4 + 4 + 4 + 3 + 3 + _log_width(stack.position)
                    + _log_width(stack.attitude))
-    need = 8 * 15 * n_pos + per_log * n_log
+    return 8 * 15 * n_pos + per_log * n_log
+
+
+def _check_size(n_pos: int, n_log: int, stack: Stack, duration: float, vehicles: int = 1) -> None:
+    """Refuse a flight (or a batch: its arrays are stacked, so about twice each flight's)
+    whose arrays would exceed MAX_FLIGHT_BYTES."""
+    need = _flight_bytes(n_pos, n_log, stack) * (1 if vehicles == 1 else 2 * vehicles)
     if need > MAX_FLIGHT_BYTES:
+        what = f"duration {duration:g} s" + (f" x {vehicles} vehicles" if vehicles > 1 else "")
         raise FlightTooLargeError(
-            f"duration {duration:g} s needs {need / 1024**3:.3g} GiB of arrays (reference samples "
+            f"{what} needs {need / 1024**3:.3g} GiB of arrays (reference samples "
             f"and log), more than the limit of {MAX_FLIGHT_BYTES / 1024**3:.3g} GiB "
             "(QUADMRAC_MAX_FLIGHT_BYTES); fly shorter or log at a lower rate")
 
@@ -253,7 +274,10 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
         raise ValueError("simulate_batch needs at least one scenario")
     stack = get_stack(controller, profile)
     weights = _networks(stack, weights)
-    preps = [_prepare(sc, stack, duration, weights) for sc in scenarios]
+    preps = [_prepare(scenarios[0], stack, duration, weights)]
+    _check_size(preps[0]["arrays"]["ref"].shape[0], preps[0]["arrays"]["log_x"].shape[0], stack,
+                preps[0]["duration"], len(scenarios))  # before the other vehicles allocate
+    preps += [_prepare(sc, stack, duration, weights) for sc in scenarios[1:]]
     first = preps[0]
     for k, pr in enumerate(preps[1:], 1):
         for key in _SAME:
