@@ -37,13 +37,13 @@ from ..model.plant import ground_effect_factor
 
 MIN_THRUST_FRACTION = 0.1
 MAX_TILT_RAD = np.deg2rad(35.0)
-_TAN_MAX_TILT = float(np.tan(MAX_TILT_RAD))
+TAN_MAX_TILT = float(np.tan(MAX_TILT_RAD))
 
 
 @njit(cache=True)
 def convert(uv, yaw, z, p, q_out):
     """U1 from eq. 44 and q_d (written to ``q_out``) for virtual inputs ``uv`` at altitude z."""
-    return convert_limited(uv, yaw, z, p, q_out, _TAN_MAX_TILT)
+    return convert_limited(uv, yaw, z, p, q_out, TAN_MAX_TILT)
 
 
 @njit(cache=True)

@@ -19,7 +19,7 @@ from scipy.linalg import solve_continuous_are
 
 from ..model.params import P_CDX, P_M, QuadrotorParams
 from . import mrac
-from .conversion import body_moments, convert, convert_limited
+from .conversion import body_moments, convert_limited
 from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_A, REF_J, REF_P, REF_V, REF_YAW,
                   Law, LawSpec, make_law)
 
@@ -61,17 +61,29 @@ def attitude_gain(params: QuadrotorParams) -> np.ndarray:
 # so that model-following errors are measured the same way for every stack.
 
 
+_C_FF = mrac.N_POS_CFG  # 1: feedforward m a_d + Cd v_d (tuned), 0: none (the paper's LQR)
+
+
 @njit(cache=True)
 def position_tick(law, x, ref, out):
-    """u = k1 (p_d - p) + k2 (v_d - v) per axis, then the conversion block."""
+    """u = ff (m a_d + Cd v_d) + k1 (p_d - p) + k2 (v_d - v) per axis, then the conversion
+    block with the cfg's tilt limit; the reference model runs on the (shaped, for the tuned
+    cfg) command for the log. The paper's cfg: ff = 0, no shaping, 35 deg."""
     cfg, st, uv = law.cfg, law.state, law.work
+    p = cfg[mrac.N_AX_CFG:mrac.C_SHAPE]
+    s = mrac.C_SHAPE
+    c_v, c_a, c_j, ff = cfg[s], cfg[s + 1], cfg[s + 2], cfg[_C_FF]
     for i in range(3):
         c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
         si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
         st[mrac.N_AX_STATE + i] = si[mrac.S_XM]
-        uv[i] = c[mrac.C_KX] * (ref[REF_P + i] - x[i]) + c[mrac.C_KX + 1] * (ref[REF_V + i] - x[3 + i])
-        mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2], ref[REF_P + i])
-    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:], out[CMD_QD:CMD_QD + 4])
+        pd, vd, ad = ref[REF_P + i], ref[REF_V + i], ref[REF_A + i]
+        uv[i] = (ff * (p[P_M] * ad + p[P_CDX + i] * vd) + c[mrac.C_KX] * (pd - x[i])
+                 + c[mrac.C_KX + 1] * (vd - x[3 + i]))
+        mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2],
+                            pd + c_v * vd + c_a * ad + c_j * ref[REF_J + i])
+    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], p, out[CMD_QD:CMD_QD + 4],
+                                  cfg[mrac.C_TAN_TILT])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
 
@@ -97,7 +109,7 @@ def attitude_tick(law, x, cmd, out):
 
 def build_position(params, dt, x0, networks=None) -> Law:
     x0 = np.asarray(x0, dtype=float)
-    return make_law(POSITION.id, OUT_ATTITUDE, mrac.level_cfg(params, dt, "position"),
+    return make_law(POSITION.id, OUT_ATTITUDE, np.r_[mrac.level_cfg(params, dt, "position"), 0.0],
                     mrac.level_state(mrac.axis_initial_state, x0[:3]), work_size=3)
 
 
@@ -116,33 +128,11 @@ ATTITUDE = LawSpec("lqr-att", 10, OUT_MOMENTS, build_attitude, attitude_tick,
 
 
 # ----- tuned profile (control/tuned.py) ------------------------------------------------------
-@njit(cache=True)
-def position_tick_tuned(law, x, ref, out):
-    """u = m a_d + Cd v_d + k1 (p_d - p) + k2 (v_d - v) per axis (feedforward + the gains
-    matched to the tuned position model), conversion with the tuned tilt limit; the tuned
-    reference model runs on the shaped command for the log."""
-    cfg, st, uv = law.cfg, law.state, law.work
-    o = mrac.N_AX_CFG
-    p = cfg[o:o + 21]
-    c_v, c_a, c_j, tan_tilt = cfg[o + 21], cfg[o + 22], cfg[o + 23], cfg[o + 24]
-    for i in range(3):
-        c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
-        si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
-        st[mrac.N_AX_STATE + i] = si[mrac.S_XM]
-        pd, vd, ad = ref[REF_P + i], ref[REF_V + i], ref[REF_A + i]
-        uv[i] = (p[P_M] * ad + p[P_CDX + i] * vd + c[mrac.C_KX] * (pd - x[i])
-                 + c[mrac.C_KX + 1] * (vd - x[3 + i]))
-        mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2],
-                            pd + c_v * vd + c_a * ad + c_j * ref[REF_J + i])
-    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], p, out[CMD_QD:CMD_QD + 4], tan_tilt)
-    out[CMD_WD:CMD_WD + 3] = 0.0
-
-
 def build_position_tuned(params, dt, x0, networks=None) -> Law:
     from . import tuned
 
     x0 = np.asarray(x0, dtype=float)
-    return make_law(POSITION_TUNED.id, OUT_ATTITUDE, tuned.level_cfg(params, dt, "position"),
+    return make_law(POSITION.id, OUT_ATTITUDE, np.r_[tuned.level_cfg(params, dt, "position"), 1.0],
                     mrac.level_state(mrac.axis_initial_state, x0[:3]), work_size=3)
 
 
@@ -154,7 +144,7 @@ def build_attitude_tuned(params, dt, x0, networks=None) -> Law:
                     work_size=13)
 
 
-POSITION_TUNED = LawSpec("lqr", 4, OUT_ATTITUDE, build_position_tuned, position_tick_tuned,
+POSITION_TUNED = LawSpec("lqr", 0, OUT_ATTITUDE, build_position_tuned, position_tick,
                          ("ref_x", "ref_y", "ref_z"), mrac.log_reference,
                          "PD + feedforward (m a_d + Cd v_d), gains matched to a 6 rad/s model")
 ATTITUDE_TUNED = LawSpec("lqr-att", 10, OUT_MOMENTS, build_attitude_tuned, attitude_tick,

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_lyapunov
 
-from .conversion import body_moments, convert, convert_limited
+from .conversion import TAN_MAX_TILT, body_moments, convert_limited
 from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, REF_A, REF_J, REF_P, REF_V, REF_YAW, Law,
                   LawSpec, axis_names, make_law)
 from .reference import ReferenceModel
@@ -156,9 +156,20 @@ def _level_configs(params, h: float, level: str) -> np.ndarray:
     return cfg
 
 
+# position laws: after the nominal parameters, the command shaping [c_v, c_a, c_j] and
+# tan(max tilt) (control/tuned.py); the paper's laws have no shaping and the 35 deg limit
+C_SHAPE = N_AX_CFG + 21
+C_TAN_TILT = C_SHAPE + 3
+N_POS_CFG = C_TAN_TILT + 1
+
+
 def level_cfg(params, h: float, level: str) -> np.ndarray:
-    """cfg of a position or attitude law: three axis configurations + the nominal parameters."""
-    return np.concatenate([_level_configs(params, float(h), level), params.to_array()])
+    """cfg of a paper position or attitude law: three axis configurations, the nominal
+    parameters and (position) [0, 0, 0, tan(35 deg)]: no command shaping, the paper's tilt."""
+    parts = [_level_configs(params, float(h), level), params.to_array()]
+    if level == "position":
+        parts.append([0.0, 0.0, 0.0, TAN_MAX_TILT])
+    return np.concatenate(parts)
 
 
 def initial_quaternion(x0) -> np.ndarray:
@@ -209,14 +220,19 @@ def log_reference(law, row):
 
 @njit(cache=True)
 def position_tick(law, x, ref, out):
-    """MRAC on x, y, z (eq. 31-41) driven by the desired position, then the conversion block
-    (eq. 44-52): out = [U1, q_d, 0, 0, 0]."""
+    """MRAC on x, y, z (eq. 31-41) driven by the command r = p_d + c_v v_d + c_a a_d + c_j j_d,
+    then the conversion block (eq. 44-52) with the cfg's tilt limit: out = [U1, q_d, 0, 0, 0].
+    The paper's cfg has no shaping (r = p_d) and its 35 deg; the tuned one shapes r so that the
+    reference model's output is the path (tuned.shaping) and allows 60 deg."""
     cfg, st, uv = law.cfg, law.state, law.work
+    c_v, c_a, c_j = cfg[C_SHAPE], cfg[C_SHAPE + 1], cfg[C_SHAPE + 2]
     for i in range(3):
         si = st[N_STATE * i:N_STATE * (i + 1)]
         st[N_AX_STATE + i] = si[S_XM]
-        uv[i] = mrac_axis(cfg[N_CFG * i:N_CFG * (i + 1)], si, x[i], x[3 + i], ref[REF_P + i], True)
-    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[N_AX_CFG:], out[CMD_QD:CMD_QD + 4])
+        r = ref[REF_P + i] + c_v * ref[REF_V + i] + c_a * ref[REF_A + i] + c_j * ref[REF_J + i]
+        uv[i] = mrac_axis(cfg[N_CFG * i:N_CFG * (i + 1)], si, x[i], x[3 + i], r, True)
+    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], cfg[N_AX_CFG:C_SHAPE],
+                                  out[CMD_QD:CMD_QD + 4], cfg[C_TAN_TILT])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
 
@@ -260,29 +276,11 @@ ATTITUDE = LawSpec(
 
 
 # ----- tuned profile (control/tuned.py): shaped reference input, matched gains, tilt limit ---
-@njit(cache=True)
-def position_tick_tuned(law, x, ref, out):
-    """MRAC on x, y, z driven by the shaped command r = p_d + (2 zeta / wn) v_d + a_d / wn^2
-    (its reference-model output is then the path; taken half a tick ahead, see
-    tuned.shaping), conversion with the tuned tilt limit."""
-    cfg, st, uv = law.cfg, law.state, law.work
-    c_v, c_a, c_j = cfg[N_AX_CFG + 21], cfg[N_AX_CFG + 22], cfg[N_AX_CFG + 23]
-    tan_tilt = cfg[N_AX_CFG + 24]
-    for i in range(3):
-        si = st[N_STATE * i:N_STATE * (i + 1)]
-        st[N_AX_STATE + i] = si[S_XM]
-        r = ref[REF_P + i] + c_v * ref[REF_V + i] + c_a * ref[REF_A + i] + c_j * ref[REF_J + i]
-        uv[i] = mrac_axis(cfg[N_CFG * i:N_CFG * (i + 1)], si, x[i], x[3 + i], r, True)
-    out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], cfg[N_AX_CFG:N_AX_CFG + 21],
-                                  out[CMD_QD:CMD_QD + 4], tan_tilt)
-    out[CMD_WD:CMD_WD + 3] = 0.0
-
-
 def build_position_tuned(params, dt, x0, networks=None) -> Law:
     from . import tuned
 
     x0 = np.asarray(x0, dtype=float)
-    return make_law(POSITION_TUNED.id, OUT_ATTITUDE, tuned.level_cfg(params, dt, "position"),
+    return make_law(POSITION.id, OUT_ATTITUDE, tuned.level_cfg(params, dt, "position"),
                     level_state(axis_initial_state, x0[:3]), work_size=3)
 
 
@@ -294,7 +292,7 @@ def build_attitude_tuned(params, dt, x0, networks=None) -> Law:
 
 
 POSITION_TUNED = LawSpec(
-    "mrac", 3, OUT_ATTITUDE, build_position_tuned, position_tick_tuned, POSITION.log_names,
+    "mrac", 1, OUT_ATTITUDE, build_position_tuned, position_tick, POSITION.log_names,
     log_levels, "MRAC on x, y, z, tuned: shaped command, gains matched to a 6 rad/s model")
 ATTITUDE_TUNED = LawSpec(
     "mrac-att", 11, OUT_MOMENTS, build_attitude_tuned, attitude_tick, ATTITUDE.log_names,

@@ -109,12 +109,12 @@ def nn_position_update(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_min, y_m
         mrac.ref_model_step(c, st[i, mrac.S_XM:mrac.S_XM + 2], r)
     if online:
         ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,
-                               lr / _max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
+                               lr / max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
                                ONLINE_THRESHOLD)
 
 
 @njit(cache=True, inline="always")  # views made by the laws' ticks cost no refcount
-def _max_grad_norm2(W1, b1, W2, x_min, x_max, x):
+def max_grad_norm2(W1, b1, W2, x_min, x_max, x):
     """max_j |d yn_j / d theta|^2 for the normalised outputs yn of a one-hidden-layer net."""
     n_h, n_in = W1.shape
     xn2 = 1.0
@@ -145,7 +145,7 @@ def _max_grad_norm2(W1, b1, W2, x_min, x_max, x):
 # state: three axis states (N_STATE each), the reference-model outputs at the last tick (3),
 #        the network's weights W1, b1, W2, b2 (changed in flight by the online rule)
 # work:  xin (n_in), yout (n_out), err (n_out), uv (3)
-_C_ONLINE = mrac.N_AX_CFG + 21  # after the nominal parameters (N_PARAMS = 21)
+_C_ONLINE = mrac.N_POS_CFG  # after the nominal parameters, the shaping and the tilt
 _S_REF = 3 * N_STATE
 _S_NET = _S_REF + 3
 
@@ -168,7 +168,7 @@ def position_tick(law, x, ref, out):
     nn_position_update(cfg[_C_ONLINE] != 0.0, cfg[:mrac.N_AX_CFG].reshape((3, mrac.N_CFG)), axes,
                        W1, b1, W2, b2, x_min, x_max, y_min, y_max, cfg[_C_ONLINE + 1], x,
                        ref[REF_P:REF_P + 3], ref[REF_V:REF_V + 3], uv, xin, yout, err)
-    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:_C_ONLINE],
+    out[CMD_U1] = convert(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:mrac.C_SHAPE],
                           out[CMD_QD:CMD_QD + 4])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
@@ -183,21 +183,25 @@ def log_into(law, row):
             row[3 + mrac.N_ADAPTIVE * a + c] = st[N_STATE * a + mrac.S_KR + c]
 
 
-def _build(params, dt, x0, networks, online: bool) -> Law:
+def _net_law(law_id: int, level_cfg, flag: float, axes_state, networks, extra_work: int) -> Law:
+    """A network law's arrays: cfg = [level cfg, flag, lr, the net's ranges], state = [axes'
+    states, the net's weights], work = [xin, yout, err, extra]."""
     if networks is None or "position" not in networks:
         raise ValueError("the NN-MRAC position law needs the trained networks (load_weights)")
     net = networks["position"]
     lr = float(networks.get("position_learning_rate", ONLINE_LEARNING_RATE))
-    x0 = np.asarray(x0, dtype=float)
-    cfg = np.concatenate([mrac.level_cfg(params, dt, "position"), [float(online), lr],
-                          net.x_min, net.x_max, net.y_min, net.y_max])
-    state = np.concatenate([mrac.level_state(axis_initial_state, x0[:3]),
-                            net.W1.ravel(), net.b1, net.W2.ravel(), net.b2])
+    cfg = np.concatenate([level_cfg, [float(flag), lr], net.x_min, net.x_max, net.y_min, net.y_max])
+    state = np.concatenate([axes_state, net.W1.ravel(), net.b1, net.W2.ravel(), net.b2])
     n_h, n_in = net.W1.shape
     n_out = net.W2.shape[0]
-    law_id = ONLINE.id if online else OFFLINE.id
-    return make_law(law_id, OUT_ATTITUDE, cfg, state, work_size=n_in + 2 * n_out + 3,
+    return make_law(law_id, OUT_ATTITUDE, cfg, state, work_size=n_in + 2 * n_out + extra_work,
                     icfg=(n_in, n_h, n_out))
+
+
+def _build(params, dt, x0, networks, online: bool) -> Law:
+    x0 = np.asarray(x0, dtype=float)
+    return _net_law(OFFLINE.id, mrac.level_cfg(params, dt, "position"), online,
+                    mrac.level_state(axis_initial_state, x0[:3]), networks, 3)
 
 
 def build_offline(params, dt, x0, networks=None) -> Law:
@@ -230,7 +234,7 @@ ONLINE = LawSpec("nnmrac-online", 2, OUT_ATTITUDE, build_online, position_tick, 
 # Online, the output follows the teacher past the dead zone as in the paper profile.
 MODE_OFFLINE, MODE_ONLINE, MODE_ZERO, MODE_TEACHER = 0, 1, 2, 3
 N_IN_TUNED = 21
-_C_TUNED = mrac.N_AX_CFG + 21 + 4  # after the nominal parameters and [c_v, c_a, c_j, tan_tilt]
+_C_TUNED = mrac.N_POS_CFG  # after the nominal parameters and [c_v, c_a, c_j, tan_tilt]
 
 
 def features_tuned(r, pos, vel, pos_ref, vel_des, teacher=None) -> np.ndarray:
@@ -309,7 +313,7 @@ def position_tick_tuned(law, x, ref, out):
         mrac.ref_model_step(c, axes[i, mrac.S_XM:mrac.S_XM + 2], rr[i])
     if mode == MODE_ONLINE:
         ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,
-                               lr / _max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
+                               lr / max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
                                ONLINE_THRESHOLD)
     out[CMD_U1] = convert_limited(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:mrac.N_AX_CFG + 21],
                                   out[CMD_QD:CMD_QD + 4], tan_tilt)
@@ -319,20 +323,11 @@ def position_tick_tuned(law, x, ref, out):
 def _build_tuned(params, dt, x0, networks, mode: int) -> Law:
     from . import tuned
 
-    if networks is None or "position" not in networks:
-        raise ValueError("the NN-MRAC position law needs the trained networks (load_weights)")
-    net = networks["position"]
-    lr = float(networks.get("position_learning_rate", ONLINE_LEARNING_RATE))
     x0 = np.asarray(x0, dtype=float)
-    cfg = np.concatenate([tuned.level_cfg(params, dt, "position"), [float(mode), lr],
-                          net.x_min, net.x_max, net.y_min, net.y_max])
     axes = np.concatenate([np.concatenate([mrac.axis_initial_state((v, 0.0)), np.zeros(3)])
                            for v in x0[:3]])  # the teacher starts at the nominal values, 0
-    state = np.concatenate([axes, x0[:3], net.W1.ravel(), net.b1, net.W2.ravel(), net.b2])
-    n_h, n_in = net.W1.shape
-    n_out = net.W2.shape[0]
-    return make_law(OFFLINE_TUNED.id, OUT_ATTITUDE, cfg, state, work_size=n_in + 2 * n_out + 6,
-                    icfg=(n_in, n_h, n_out))
+    return _net_law(OFFLINE_TUNED.id, tuned.level_cfg(params, dt, "position"), mode,
+                    np.concatenate([axes, x0[:3]]), networks, 6)
 
 
 def build_offline_tuned(params, dt, x0, networks=None) -> Law:

@@ -35,6 +35,7 @@ from numba import njit
 
 from ..learning.networks import ffnn_forward_one, ffnn_online_update_one, flat_ranges, flat_weights
 from . import mrac
+from .nnmrac import max_grad_norm2
 from .conversion import body_moments
 from .law import CMD_QD, CMD_U1, OUT_MOMENTS, Law, LawSpec, make_law
 
@@ -194,7 +195,7 @@ def attitude_tick_online(law, x, cmd, out):
                 W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
                 xp = st[s_on + 4 * i:s_on + 4 * i + 4]
                 err[0] = cfg[c_on + 2 + i] * e
-                g = _grad_norm2(W1, b1, W2, x_min, x_max, xp)
+                g = max_grad_norm2(W1, b1, W2, x_min, x_max, xp)
                 ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xp, err,
                                        lr / g, 0.0)
     for i in range(3):  # the inputs of this tick's steps, for the next tick's update
@@ -205,25 +206,6 @@ def attitude_tick_online(law, x, cmd, out):
         st[s_on + 4 * i + 3] = mem[1]
     st[s_on + 12] = 1.0
     attitude_tick(law, x, cmd, out)
-
-
-@njit(cache=True)
-def _grad_norm2(W1, b1, W2, x_min, x_max, x):
-    """|d yn / d theta|^2 of the normalised output of a one-output net at x."""
-    n_h, n_in = W1.shape
-    xn2 = 1.0
-    for i in range(n_in):
-        xn = 2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0
-        xn2 += xn * xn
-    g = 1.0
-    for k in range(n_h):
-        a = b1[k]
-        for i in range(n_in):
-            a += W1[k, i] * (2.0 * (x[i] - x_min[i]) / (x_max[i] - x_min[i]) - 1.0)
-        hk = np.tanh(a)
-        d = 1.0 - hk * hk
-        g += hk * hk + W2[0, k] * W2[0, k] * d * d * xn2
-    return g
 
 
 def build_online_tuned(params, dt, x0, networks=None) -> Law:

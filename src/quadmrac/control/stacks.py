@@ -155,10 +155,6 @@ def position_tick(law, x, ref, out):
         mrac.position_tick(law, x, ref, out)
     elif law.id == 2:
         nnmrac.position_tick(law, x, ref, out)
-    elif law.id == 3:
-        mrac.position_tick_tuned(law, x, ref, out)
-    elif law.id == 4:
-        lqr.position_tick_tuned(law, x, ref, out)
     elif law.id == 5:
         nnmrac.position_tick_tuned(law, x, ref, out)
     elif law.id == se3.SE3_ID:
@@ -179,9 +175,9 @@ def attitude_tick(law, x, cmd, out):
 
 @njit(cache=True)
 def position_log(law, row):
-    if law.id == 0 or law.id == 4:
+    if law.id == 0:
         mrac.log_reference(law, row)
-    elif law.id == 1 or law.id == 3:
+    elif law.id == 1:
         mrac.log_levels(law, row)
     elif law.id == 2 or law.id == 5:
         nnmrac.log_into(law, row)

@@ -68,6 +68,7 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every,
     k_end = n_steps
     last = att_law.output if has_att else pos_law.output  # what reaches the rotors
     gives_qd = pos_law.output == OUT_ATTITUDE
+    pos_per_log = log_every // pos_every
     for k in range(n_steps + 1):  # the last pass only logs the final state
         due = False
         if k % pos_every == 0:
@@ -125,7 +126,7 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, x0, dt, n_steps, pos_every,
         elif xn[2] == 0.0 and vz_before < -CRASH_SPEED:
             status = 3
         else:  # against the desired position at the last log tick
-            j = min(((k + 1) // log_every) * (log_every // pos_every), n_ref - 1)
+            j = min(((k + 1) // log_every) * pos_per_log, n_ref - 1)
             ex = xn[0] - ref[j, REF_P]
             ey = xn[1] - ref[j, REF_P + 1]
             ez = xn[2] - ref[j, REF_P + 2]
