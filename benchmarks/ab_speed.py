@@ -30,6 +30,11 @@ alike):
   of the parallel ``_fly_batch`` call divided by the number of vehicles; end to end:
   vehicles x steps / the wall time of the whole ``simulate_batch`` call (preparation of every
   vehicle in Python, stacking, the kernel, the FlightLogs).
+- "end to end CPU" (one flight and batch): the same steps over the process's CPU time
+  (``time.process_time()``, all its threads) around the same call instead of the wall time:
+  on a shared machine another job's load stretches the wall time but hardly the CPU time of a
+  single-threaded (``NUMBA_NUM_THREADS=1``) flight, so this is the figure to compare when the
+  machine is not quiet (cache sharing still costs a little).
 
 Reported: per figure and version the median over the rounds (and the min-max), the ratio
 new/old of the medians, and the median of the per-round ratios (each round's new over the
@@ -85,29 +90,32 @@ if cfg["mode"] == "flight":
     out = {}
     for name in cfg["stacks"]:
         simulate(sc, name)  # one full, untimed flight first
-        loop, e2e = [], []
+        loop, e2e, cpu = [], [], []
         for _ in range(cfg["repeats"]):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             log = simulate(sc, name)
             e2e.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             loop.append(log.wall_s)
             if log.diverged:
                 raise SystemExit(f"{name} diverged: {log.diverged_reason}")
         out[name] = {"steps": steps, "loop_s": loop, "end_to_end_s": e2e,
                      "loop_steps_per_s": steps / statistics.median(loop),
-                     "end_to_end_steps_per_s": steps / statistics.median(e2e)}
+                     "end_to_end_steps_per_s": steps / statistics.median(e2e),
+                     "cpu_steps_per_s": steps / statistics.median(cpu)}
     res["flight"] = out
 elif cfg["mode"] == "batch":
     n, dur = cfg["vehicles"], cfg["batch_duration"]
     scs = [sc] * n
     steps = round(dur / sc.dt)
-    kern, e2e = [], []
+    kern, e2e, cpu = [], [], []
     div = 0
     for _ in range(cfg["repeats"]):
         gc.collect()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         logs = simulate_batch(scs, cfg["batch_stack"], duration=dur)
         e2e.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         kern.append(logs[0].wall_s * n)
         div = sum(bool(lg.diverged) for lg in logs)
         del logs
@@ -115,7 +123,8 @@ elif cfg["mode"] == "batch":
     res["batch"] = {"vehicles": n, "steps": steps, "diverged": div, "kernel_s": kern,
                     "end_to_end_s": e2e,
                     "kernel_vehicle_steps_per_s": vs / statistics.median(kern),
-                    "end_to_end_vehicle_steps_per_s": vs / statistics.median(e2e)}
+                    "end_to_end_vehicle_steps_per_s": vs / statistics.median(e2e),
+                    "cpu_vehicle_steps_per_s": vs / statistics.median(cpu)}
 import resource
 res["max_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 print(json.dumps(res))
@@ -143,10 +152,14 @@ def figures(r: dict) -> dict:
     for name, d in r.get("flight", {}).items():
         out[f"one flight, closed loop, {name}"] = d["loop_steps_per_s"]
         out[f"one flight, end to end, {name}"] = d["end_to_end_steps_per_s"]
+        if "cpu_steps_per_s" in d:
+            out[f"one flight, end to end CPU, {name}"] = d["cpu_steps_per_s"]
     b = r.get("batch")
     if b:
         out[f"batch of {b['vehicles']}, kernel"] = b["kernel_vehicle_steps_per_s"]
         out[f"batch of {b['vehicles']}, end to end"] = b["end_to_end_vehicle_steps_per_s"]
+        if "cpu_vehicle_steps_per_s" in b:
+            out[f"batch of {b['vehicles']}, end to end CPU"] = b["cpu_vehicle_steps_per_s"]
     return out
 
 

@@ -129,3 +129,20 @@ def test_warm_up_flies_every_stack_of_the_matrix(monkeypatch):
     assert [(c, p) for c, p, _ in flown] == want
     assert ("se3", "paper") in want and ("mrac", "tuned") in want
     assert all(d == 0.1 for _, _, d in flown)
+
+
+def test_compile_order_one_pair_per_compiled_loop_neural_first():
+    from quadmrac.control.stacks import get_stack
+    from quadmrac.sim.loop import law_functions
+
+    stacks = list(dict.fromkeys((c, p) for _, c, p in matrix.matrix_jobs()))
+    order = experiments.compile_order(stacks)
+    loops = set()
+    for c, p in stacks:
+        st = get_stack(c, p)
+        fns = law_functions(st.position, st.attitude)
+        loops.add(tuple(fns[k] for k in sorted(fns)))
+    assert len(order) == len(loops) < len(stacks)  # lqr paper and tuned fly one loop
+    assert set(order) <= set(stacks)
+    neural = [s[0].startswith("nnmrac") for s in order]
+    assert neural == sorted(neural, reverse=True) and neural[0]

@@ -104,6 +104,22 @@ def warm_up(weights=None, stacks=None) -> None:
         simulate(sc, c, duration=0.1, weights=weights_for(p, weights), profile=p)
 
 
+def compile_order(stacks) -> list:
+    """One (controller, profile) pair per distinct compiled loop of ``stacks`` (pairs whose
+    laws have the same tick and log functions, such as a law in both profiles, fly one loop),
+    those that take longest to compile first (the neural stacks: docs/benchmarks.md, "Compile
+    time per stack"), so that a pool of workers compiling one each ends together."""
+    from ..control.stacks import get_stack
+    from ..sim.loop import law_functions
+
+    by_loop = {}
+    for c, p in stacks:
+        st = get_stack(c, p)
+        fns = law_functions(st.position, st.attitude)
+        by_loop.setdefault(tuple(fns[k] for k in sorted(fns)), (c, p))
+    return sorted(by_loop.values(), key=lambda s: not s[0].startswith("nnmrac"))
+
+
 def _worker_init() -> None:
     """In each worker: Ctrl-C (SIGINT, sent to the whole terminal's process group) ignored and
     SIGTERM back to its default (end at once), so that only the parent handles an interrupt
@@ -171,15 +187,20 @@ def run_matrix(scenarios=SCENARIOS, controllers=CONTROLLERS, duration=None, weig
     todo = [Flight(s, c, duration, weights_for(p, weights), p, rob)
             for s, c, p in list(matrix_jobs(scenarios, controllers, profiles, reference))
             + list(extra)]
-    warm_up(weights, [(j.controller, j.profile) for j in todo])
+    stacks = list(dict.fromkeys((j.controller, j.profile) for j in todo))
     results = []
     if jobs == 1:
+        warm_up(weights, stacks)
         for job in todo:
             results.append(_fly_one(job))
             if progress:
                 progress(1)
     else:
         with _pool(jobs) as pool:
+            # each stack's loop compiled once, the stacks spread over the workers (the others
+            # load it from Numba's disk cache), the slowest to compile first
+            for f in [pool.submit(warm_up, weights, [s]) for s in compile_order(stacks)]:
+                f.result()
             futures = [pool.submit(_fly_one, job) for job in todo]
             for f in futures:
                 results.append(f.result())

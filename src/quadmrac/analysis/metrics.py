@@ -71,7 +71,6 @@ import json
 import math
 
 import numpy as np
-from scipy.integrate import trapezoid
 
 from ..model import quaternion
 from ..io import atomic_write_text
@@ -139,7 +138,7 @@ def _integral(y: np.ndarray, t: np.ndarray) -> np.ndarray:
         return np.full(y.shape[1:], np.nan) if y.ndim > 1 else np.float64(np.nan)
     if t.shape[0] == 1:
         return np.zeros(y.shape[1:]) if y.ndim > 1 else np.float64(0.0)
-    return trapezoid(y, t, axis=0)
+    return np.trapezoid(y, t, axis=0)
 
 
 def attitude_error_vector(q_des: np.ndarray, q: np.ndarray) -> np.ndarray:
