@@ -3,41 +3,17 @@ truth, estimate and measurement apart; ideal sensors with the truth estimator ch
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
-from numba import njit
 
-from quadmrac import LawSpec, Stack, load_scenario, simulate, simulate_batch
-from quadmrac.control import law as L
+from quadmrac import load_scenario, simulate, simulate_batch
 from quadmrac.model.plant import hover_state
 from quadmrac.sensing.config import parse
 from quadmrac.world.trajectories import hover
+from tests.world.test_environment import SEEN  # a law that logs the state it is handed
 
 Z0 = 5.0
-
-
-@njit
-def _seen_tick(law, x, ref, out):
-    for i in range(13):
-        law.state[i] = x[i]
-    out[0:4] = law.cfg[0]
-
-
-@njit
-def _seen_log(law, row):
-    for i in range(13):
-        row[i] = law.state[i]
-
-
-def _seen_build(params, dt, x0, networks=None):
-    return L.make_law(203, L.OUT_ROTORS, [math.sqrt(params.m * params.g / (4 * params.b))],
-                      np.zeros(13))
-
-
-SEEN = Stack("seen-est", LawSpec("seen-est", 203, L.OUT_ROTORS, _seen_build, _seen_tick,
-                                 tuple(f"seen_{i}" for i in range(13)), _seen_log))
 
 
 def _hover(sensing=None, rate=100.0):
