@@ -165,3 +165,19 @@ def test_batch_rejects_mixed_settings():
     b = a.with_(duration=3.0)
     with pytest.raises(ValueError, match="n_steps"):
         simulate_batch([a, b], "lqr")
+
+
+def test_flight_without_sensors_keeps_no_estimate_log_and_a_batch_refuses_mixed_sensors():
+    from quadmrac.sensing.config import parse
+    from quadmrac.sim import prepare
+    from quadmrac.sim.simulate import simulate_batch
+
+    plain = load_scenario("helical").with_(duration=0.5)
+    a = prepare.prepare(plain, "lqr", None, None)["arrays"]
+    assert a["log_xhat"].shape == (0, 13) and a["log_meas"].shape == (0, 7)
+    assert simulate(plain, "lqr").state_est is None
+    mocap = plain.with_(sensing=parse({"preset": "mocap"}, None))
+    b = prepare.prepare(mocap, "lqr", None, None)["arrays"]
+    assert b["log_xhat"].shape == b["log_x"].shape and b["log_meas"].shape[0] == b["log_x"].shape[0]
+    with pytest.raises(ValueError, match="scenario 1 .* other sensors"):
+        simulate_batch([plain, mocap], "lqr")

@@ -85,6 +85,9 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
     wr = np.zeros(4)  # the rotor speeds the plant sees (= w without faults)
     xm = x.copy()
     estimating = sens.icfg[I_ON] != 0  # issue 18: the laws see the estimate (sensing/)
+    # the estimate and measurement logs have rows only for a flight with sensors (prepare)
+    keep_est = log_xhat.shape[0] > 0
+    keep_meas = estimating and log_meas.shape[0] > 0
     if sensing:
         np.random.seed(world.seed[0])
         for r in range(world.buf.shape[0]):
@@ -157,8 +160,9 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
             log_w[i] = wr
             log_force[i] = force
             log_torque[i] = torque
-            log_xhat[i] = xm  # what the laws were given at this tick
-            if estimating:
+            if keep_est:
+                log_xhat[i] = xm  # what the laws were given at this tick
+            if keep_meas:
                 measurement_into(sens, log_meas[i])
             n_log += 1
         if status != 0:  # a law's output the step cannot route

@@ -193,6 +193,11 @@ def prepare(scenario, controller, duration, weights, profile: str = "paper") -> 
         att_law = make_law(-1, pos_law.output, (), ())
     p0 = params.to_array()
     wo = world(scenario, p0, duration, ref)
+    # the estimate and measurement logs only for a flight with sensors (else 0 rows: the loop
+    # skips them, and a batch of 1000 does not allocate, stack and copy them)
+    new = scenario.sensing is not None
+    legacy = scenario.environment is not None and scenario.environment.sensors is not None
+    n_est, n_meas = (n_log if new or legacy else 0), (n_log if new else 0)
     a = {"x0": x0, "ref": np.ascontiguousarray(ref), "p_nom": p0,
          "log_x": np.zeros((n_log, N_STATE)), "log_qd": np.zeros((n_log, 4)),
          "log_ucmd": np.zeros((n_log, 4)), "log_uapp": np.zeros((n_log, 4)),
@@ -200,7 +205,7 @@ def prepare(scenario, controller, duration, weights, profile: str = "paper") -> 
          "log_torque": np.zeros((n_log, 3)),
          "log_pos": np.zeros((n_log, _log_width(stack.position))),
          "log_att": np.zeros((n_log, _log_width(stack.attitude))),
-         "log_xhat": np.zeros((n_log, N_STATE)), "log_meas": np.full((n_log, 7), np.nan)}
+         "log_xhat": np.zeros((n_est, N_STATE)), "log_meas": np.full((n_meas, 7), np.nan)}
     return {"stack": stack, "arrays": a, "pos_law": pos_law, "att_law": att_law,
             "world": wo, "sensing": sens, "dt": dt, "n_steps": n_steps, "pos_every": pos_every,
             "att_every": att_every, "log_every": log_every, "duration": duration,

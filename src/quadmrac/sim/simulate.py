@@ -199,6 +199,9 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
         if pr["world"].buf.shape != first["world"].buf.shape:
             raise ValueError(f"simulate_batch: scenario {k} ({pr['scenario'].name}) has "
                              "another sensors.delay_s than scenario 0")
+        if any(pr["arrays"][n].shape != first["arrays"][n].shape for n in loop.LOGS):
+            raise ValueError(f"simulate_batch: scenario {k} ({pr['scenario'].name}) has "
+                             "other sensors (sensors or none) than scenario 0")
         for f in Sensing._fields:
             if getattr(pr["sensing"], f).shape != getattr(first["sensing"], f).shape:
                 raise ValueError(f"simulate_batch: scenario {k} ({pr['scenario'].name}) has "
