@@ -37,7 +37,7 @@ CENTER, RADIUS = [-1.0, 0.0, 0.0], [1.0, 1.0, 0.0]
 PIECES = ("allocation", "thrust_budget", "error_limit", "hedging")
 
 
-def mrac_variant(pieces) -> "Stack":
+def mrac_variant(pieces):
     """The tuned mrac stack with only ``pieces`` of issue 18's saturation handling (PIECES:
     the prioritising allocation, the conversion's thrust budget, the 0.2 m position-error
     limit, the hedging of both reference models); none: ``mrac.POSITION_TUNED_PRE`` /
