@@ -15,7 +15,7 @@ steps with a commanded rotor speed at 0 or at rotor_speed_max (saturation). Few 
 seconds each (a cold Numba compile adds ~45 s per stack).
 
 Run: PYTHONPATH=src python benchmarks/rotorpy_circle.py [--stacks rotorpy mrac lqr se3]
-     [--duration 10] [--settle 3] [--json]
+     [--duration 10] [--settle 3] [--sim-rate 200] [--ablation] [--json]
 """
 
 from __future__ import annotations
@@ -117,6 +117,8 @@ def main() -> None:
                     help="'rotorpy' (RotorPy's SE3Control) and quadmrac stack names (tuned)")
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--settle", type=float, default=3.0)
+    ap.add_argument("--sim-rate", type=int, default=SIM_RATE,
+                    help="RotorPy's sim_rate [Hz] (l1 and indi tick at 1 kHz: 1000)")
     ap.add_argument("--ablation", action="store_true",
                     help="also the tuned mrac without issue 18's saturation handling, and with "
                          "each piece of it alone and each left out")
@@ -127,12 +129,12 @@ def main() -> None:
     if a.ablation:
         flights += [mrac_variant(())] + [mrac_variant((p,)) for p in PIECES] \
             + [mrac_variant(set(PIECES) - {p}) for p in PIECES]
-    rows = [fly(c, a.duration, a.settle) for c in flights]
+    rows = [fly(c, a.duration, a.settle, a.sim_rate) for c in flights]
     if a.json:
         print(json.dumps(rows, indent=1))
         return
     print(f"RotorPy circle center={CENTER} radius={RADIUS}, Hummingbird, from rest, "
-          f"sim_rate {SIM_RATE} Hz, {a.duration:g} s; settled: t >= {a.settle:g} s")
+          f"sim_rate {a.sim_rate} Hz, {a.duration:g} s; settled: t >= {a.settle:g} s")
     print("| controller | exit | RMSE [cm] | settled RMSE [cm] | max error [cm] | max climb [cm] "
           "| rotor at a limit (all / settled) |")
     print("|---|---|---|---|---|---|---|")
