@@ -18,10 +18,10 @@ acceleration through g), (s^2 + 3 w s + 3 w^2) vertically.
 
 from __future__ import annotations
 
-from numba import njit
 
 from .ekf import E_OUT, E_U, E_W, N_X, X_P, X_Q, X_V, propagate, quat_exp_mul, rot
 from .sensors import (
+    compiled,
     C_CF_K1,
     C_CF_K2,
     C_CF_K3,
@@ -41,7 +41,7 @@ from .sensors import (
 )
 
 
-@njit(cache=True)
+@compiled
 def _turn_world(x, R, rx, ry, rz):
     """q <- Exp(r_world) (x) q = q (x) Exp(R^T r_world)."""
     rot(x[X_Q:X_Q + 4], R)
@@ -51,7 +51,7 @@ def _turn_world(x, R, rx, ry, rz):
     quat_exp_mul(x[X_Q:X_Q + 4], bx, by, bz, x[X_Q:X_Q + 4])
 
 
-@njit(cache=True)
+@compiled
 def cf_step(s, k):
     """The complementary filter at estimator tick k (module docstring; the IMU average of the
     period in ``est[E_U:E_U+6]``), its result into the output predictor's state."""

@@ -38,11 +38,11 @@ Also the low-pass filtered specific force f_m - b_a (body, ``est[E_F:E_F+3]``) I
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ..model.quaternion import matrix_into
 
 from .sensors import (
+    compiled,
     C_G,
     C_Q_A,
     C_Q_BA,
@@ -73,7 +73,7 @@ E_U, E_ACC, E_DQ, E_NACC, E_OUT = 78, 84, 90, 94, 95  # the period's IMU average
 N_EST = 111  # the integrated rotation, the sample count, the output predictor's state
 
 
-@njit(cache=True)
+@compiled
 def quat_exp_mul(q, rx, ry, rz, out):
     """out = q (x) Exp(r), normalised (r a rotation vector; ``out`` may be ``q``)."""
     th = np.sqrt(rx * rx + ry * ry + rz * rz)
@@ -91,13 +91,13 @@ def quat_exp_mul(q, rx, ry, rz, out):
     out[0], out[1], out[2], out[3] = n0 / nn, n1 / nn, n2 / nn, n3 / nn
 
 
-@njit(cache=True)
+@compiled
 def rot(q, R):
     """R(q) into ``R`` (9, row-major)."""
     matrix_into(q[0], q[1], q[2], q[3], R)
 
 
-@njit(cache=True)
+@compiled
 def propagate(xi, u, T, g, xo, w):
     """The nominal state's propagation (module docstring) from xi into xo; R(q) into w[0:9]."""
     R = w[0:9]
@@ -113,7 +113,7 @@ def propagate(xi, u, T, g, xo, w):
     quat_exp_mul(xi[X_Q:X_Q + 4], wx * T, wy * T, wz * T, xo[X_Q:X_Q + 4])
 
 
-@njit(cache=True)
+@compiled
 def predict(xi, Pi, u, T, qn, g, xo, Po, w):
     """One propagation (module docstring) from (xi, Pi) with IMU sample u = [gyro, accel]
     over T into (xo, Po); ``qn`` = [s_g^2, s_a^2, s_bg^2, s_ba^2] (densities squared);
@@ -167,7 +167,7 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
         Po[12 + a, 12 + a] += qn[3] * T
 
 
-@njit(cache=True)
+@compiled
 def _apply(P, dx, ph, S, y):
     """dx += K y, P -= K (P h)^T with K = P h / S (P symmetric: the upper triangle, mirrored)."""
     inv = 1.0 / S
@@ -180,7 +180,7 @@ def _apply(P, dx, ph, S, y):
             P[b, a] = v
 
 
-@njit(cache=True)
+@compiled
 def update_axis(x, P, dx, i, z, r, ph):
     """Scalar update of error-state component i (< 6: p or v) with measurement z of
     nominal x[i], variance r (``dx`` accumulates the error-state estimate; ``ph`` work)."""
@@ -190,7 +190,7 @@ def update_axis(x, P, dx, i, z, r, ph):
     _apply(P, dx, ph, S, z - x[i] - dx[i])
 
 
-@njit(cache=True)
+@compiled
 def update_yaw(x, P, dx, z, r, ph, R):
     """Scalar update with a heading measurement z [rad] of variance r (module docstring;
     ``R``: work space, 9)."""
@@ -204,7 +204,7 @@ def update_yaw(x, P, dx, z, r, ph, R):
     _apply(P, dx, ph, S, wrap(z - yaw_of(x[6], x[7], x[8], x[9]) - h1 * dx[7] - h2 * dx[8]))
 
 
-@njit(cache=True)
+@compiled
 def inject(x, P, dx):
     """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0."""
     for a in range(3):
@@ -232,7 +232,7 @@ def inject(x, P, dx):
         dx[a] = 0.0
 
 
-@njit(cache=True)
+@compiled
 def fuse(s, x, P, row):
     """Fuse ``pend`` row ``row`` (position [and velocity], or heading) into (x, P)."""
     cfg, pend, est = s.cfg, s.pend, s.est
@@ -249,7 +249,7 @@ def fuse(s, x, P, row):
     inject(x, P, dx)
 
 
-@njit(cache=True)
+@compiled
 def ekf_step(s, k):
     """The EKF at estimator tick k (a plant step, a multiple of ``icfg[I_N_EST]``; the IMU
     samples of the period averaged in ``est[E_U:E_U+6]`` by :func:`accumulate`): propagate,
@@ -294,7 +294,7 @@ def ekf_step(s, k):
         est[E_OUT + a] = rx[slot, a]
 
 
-@njit(cache=True)
+@compiled
 def accumulate(s, k):
     """Add the IMU sample of plant step k to the estimator period's average (the gyro's mean;
     the specific force rotated into the period's first body frame by the integrated gyro,
@@ -324,7 +324,7 @@ def accumulate(s, k):
     return True
 
 
-@njit(cache=True)
+@compiled
 def output_predict(s):
     """Between estimator ticks: the output state ``est[E_OUT:]`` propagated with the IMU
     sample just taken (nominal kinematics, no covariance), as PX4's output predictor."""

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from . import config as C
 from .complementary import cf_step
@@ -38,6 +37,7 @@ from .ekf import (
     output_predict,
 )
 from .sensors import (
+    compiled,
     C_ACC_BW,
     C_ACC_SIG,
     C_CF_K1,
@@ -184,7 +184,7 @@ def build(cfg: C.SensingConfig, dt: float, seed: int, x0, g: float = 9.81) -> Se
                    np.zeros((n_ring, 6)))
 
 
-@njit(cache=True)
+@compiled
 def sense(s, k, x, xhat):
     """Sensors then estimator at plant step k on the true state x; ``xhat`` (13) gets what
     the laws see (module docstring)."""
@@ -220,14 +220,14 @@ def sense(s, k, x, xhat):
         xhat[c] = est[E_XHAT + c]
 
 
-@njit(cache=True)
+@compiled
 def measurement_into(s, row):
     """The last delivered measurement (p (3), v (3), yaw; NaN where none yet) into ``row``."""
     for c in range(7):
         row[c] = s.state[S_MEAS + c]
 
 
-@njit(cache=True)
+@compiled
 def specific_force(s, out):
     """The estimator's low-pass filtered specific force (body frame, bias removed) [m/s^2],
     what INDI needs: the cut-off is ``[estimator] specific_force_cutoff_hz``."""

@@ -32,6 +32,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+# Every compiled function of sensing/ is compiled without Numba's runtime (NRT): none of them
+# allocates, and without the runtime Numba does not reference-count the arrays they take apart
+# and pass on (the Sensing fields, slices, rows of the ring buffers): those atomic increments
+# and decrements were half the sensing step's time (docs/sensors.md, Speed). An allocation
+# added to one of them does not compile, which keeps them allocation-free.
+compiled = njit(cache=True, _nrt=False)
+
 # cfg (float)
 C_DT, C_G, C_T_IMU, C_GYR_SIG, C_ACC_SIG, C_GYR_BW, C_ACC_BW = range(7)
 C_POS_SIG, C_VEL_SIG, C_DRIFT, C_HDG_SIG = 7, 10, 11, 12
@@ -71,7 +78,7 @@ class Sensing(NamedTuple):
     ring_u: np.ndarray
 
 
-@njit(cache=True)
+@compiled
 def next_u64(rng, i):
     """splitmix64: the next 64-bit output of stream i."""
     z = rng[i] + np.uint64(0x9E3779B97F4A7C15)
@@ -81,7 +88,7 @@ def next_u64(rng, i):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
+@compiled
 def normal(rng, i):
     """A standard normal draw from stream i (Box-Muller on two 53-bit uniforms)."""
     u1 = (float(next_u64(rng, i) >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
@@ -89,7 +96,7 @@ def normal(rng, i):
     return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
 
 
-@njit(cache=True)
+@compiled
 def normal2(rng, i):
     """Two independent standard normal draws from stream i (both Box-Muller outputs)."""
     u1 = (float(next_u64(rng, i) >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
@@ -98,19 +105,19 @@ def normal2(rng, i):
     return m * np.cos(2.0 * np.pi * u2), m * np.sin(2.0 * np.pi * u2)
 
 
-@njit(cache=True)
+@compiled
 def yaw_of(q0, q1, q2, q3):
     """The heading atan2(R10, R00) of a body-to-world quaternion."""
     return np.arctan2(2.0 * (q0 * q3 + q1 * q2), 1.0 - 2.0 * (q2 * q2 + q3 * q3))
 
 
-@njit(cache=True)
+@compiled
 def wrap(a):
     """An angle wrapped to (-pi, pi]."""
     return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
 
 
-@njit(cache=True)
+@compiled
 def _push(pend, deliver, measured, kind):
     for r in range(pend.shape[0]):
         if pend[r, 2] == K_FREE:
@@ -121,7 +128,7 @@ def _push(pend, deliver, measured, kind):
     return -1  # full: cannot happen with make_sensing's size
 
 
-@njit(cache=True)
+@compiled
 def sensors_step(s, k, x):
     """The sensors at plant step k on the true state x (module docstring): the IMU sample
     (``state[S_IMU:S_IMU+6]``, ``state[S_NEW]`` = 1 when one was taken at this step) and the
@@ -187,7 +194,7 @@ def sensors_step(s, k, x):
         pend[r, 3] = wrap(y + (sh * normal(rng, R_HDG) if sh > 0.0 else 0.0))
 
 
-@njit(cache=True)
+@compiled
 def deliver(s, k, row):
     """Record pend row ``row`` (due at step k) as the last delivered measurement."""
     st, pend = s.state, s.pend
@@ -198,7 +205,7 @@ def deliver(s, k, row):
         st[S_MEAS + 6] = pend[row, 3]
 
 
-@njit(cache=True)
+@compiled
 def deliver_all(s, k):
     """Deliver (and free) every measurement due at step k, without an estimator."""
     pend = s.pend

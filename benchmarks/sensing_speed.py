@@ -1,0 +1,89 @@
+"""A flight's speed with sensors and the EKF against the same flight without sensors (issue 18).
+
+The ``helical`` scenario (tuned profile, ``--seconds`` of flight at dt = 1 ms) is flown per
+stack without sensors (``ideal``: the scenario as shipped, no sensing) and with the ``mocap``
+and ``rtk`` presets and their default estimator (the EKF at 200 Hz, output predictor at the
+1 kHz IMU rate). After one uncounted warm-up flight per case (compilation or cache load),
+``--runs`` rounds fly every case once (round robin, so that a burst of load on the shared
+machine hits all cases alike). Per case: the median over the rounds of the closed-loop time
+(``FlightLog.wall_s``, the compiled loop alone) as plant steps/s and ns per plant step, and the
+ratio of the sensing flight's median speed to the ideal flight's (the issue's target: >= 50 %);
+also the best (fastest) run of each and their ratio, since load on the shared machine only ever
+adds time.
+
+Run: python benchmarks/sensing_speed.py [--runs 7] [--seconds 20] [--stacks lqr,indi] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import _bench
+from quadmrac import load_scenario, simulate
+from quadmrac.sensing.config import parse
+
+TARGET = 0.5
+PRESETS = ("mocap", "rtk")
+
+
+def cases(seconds: float):
+    sc = load_scenario("helical")
+    out = {"ideal": sc}
+    for p in PRESETS:
+        out[p] = sc.with_(sensing=parse({"preset": p}, None))
+    return out, round(seconds / sc.dt)
+
+
+def measure(stacks: list[str], runs: int, seconds: float) -> list[dict]:
+    scs, n = cases(seconds)
+    keys = [(st, c) for st in stacks for c in scs]
+    for st, c in keys:  # warm-up: compile / load the cache
+        simulate(scs[c], st, duration=seconds, profile="tuned")
+    wall = {k: [] for k in keys}
+    for _ in range(runs):
+        for st, c in keys:
+            wall[(st, c)].append(simulate(scs[c], st, duration=seconds, profile="tuned").wall_s)
+    rows = []
+    for st in stacks:
+        ideal = statistics.median(wall[(st, "ideal")])
+        for c in scs:
+            med = statistics.median(wall[(st, c)])
+            best = min(wall[(st, c)])
+            rows.append({"stack": st, "case": c, "steps": n, "runs": wall[(st, c)],
+                         "median_s": med, "steps_per_s": n / med, "ns_per_step": med / n * 1e9,
+                         "ratio_to_ideal": ideal / med, "best_ns_per_step": best / n * 1e9,
+                         "best_ratio_to_ideal": min(wall[(st, "ideal")]) / best})
+    return rows
+
+
+def _text(r: dict) -> None:
+    print(f"helical, tuned, {r['seconds']} s ({r['rows'][0]['steps']} plant steps), "
+          f"median of {len(r['rows'][0]['runs'])} rounds of FlightLog.wall_s")
+    print(f"{'stack':8s} {'case':6s} {'steps/s':>10s} {'ns/step':>8s} {'speed / ideal':>14s}"
+          f" {'best ns/step':>13s} {'best / ideal':>13s}")
+    for x in r["rows"]:
+        print(f"{x['stack']:8s} {x['case']:6s} {x['steps_per_s']:10.0f} "
+              f"{x['ns_per_step']:8.0f} {x['ratio_to_ideal']:14.2f} "
+              f"{x['best_ns_per_step']:13.0f} {x['best_ratio_to_ideal']:13.2f}")
+    print(f"  {_bench.machine_line(r['machine'])}")
+    ok = all(x["ratio_to_ideal"] >= TARGET for x in r["rows"])
+    print(f"  target: every sensing flight >= {TARGET:.0%} of the ideal flight's speed: "
+          f"{'met' if ok else 'NOT met'}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--stacks", default="lqr,indi")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    stacks = [s for s in args.stacks.split(",") if s]
+    result = {"machine": _bench.machine(), "seconds": args.seconds,
+              "rows": measure(stacks, args.runs, args.seconds), "target": TARGET}
+    _bench.emit(result, args.json, _text)
+
+
+if __name__ == "__main__":
+    main()
