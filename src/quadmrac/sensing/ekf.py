@@ -132,34 +132,50 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
     M3[0], M3[1], M3[2] = 0.0, wz, -wy
     M3[3], M3[4], M3[5] = -wz, 0.0, wx
     M3[6], M3[7], M3[8] = wy, -wx, 0.0
-    # G = F P = P + T A P, into Po
-    for c in range(15):
-        for r in range(3):
+    # G = F P = P + T A P, into Po, row by row (the coefficients of a row held in locals: Po
+    # may alias w for all the compiler knows, so it would reload them at every element)
+    for r in range(3):
+        a0, a1, a2 = M1[3 * r], M1[3 * r + 1], M1[3 * r + 2]
+        b0, b1, b2 = R[3 * r], R[3 * r + 1], R[3 * r + 2]
+        c0, c1, c2 = M3[3 * r], M3[3 * r + 1], M3[3 * r + 2]
+        for c in range(15):
+            p6, p7, p8 = Pi[6, c], Pi[7, c], Pi[8, c]
             Po[r, c] = Pi[r, c] + T * Pi[3 + r, c]
             s1 = 0.0
+            s1 += a0 * p6 - b0 * Pi[12, c]
+            s1 += a1 * p7 - b1 * Pi[13, c]
+            s1 += a2 * p8 - b2 * Pi[14, c]
             s3 = 0.0
-            for m in range(3):
-                s1 += M1[3 * r + m] * Pi[6 + m, c] - R[3 * r + m] * Pi[12 + m, c]
-                s3 += M3[3 * r + m] * Pi[6 + m, c]
+            s3 += c0 * p6
+            s3 += c1 * p7
+            s3 += c2 * p8
             Po[3 + r, c] = Pi[3 + r, c] + T * s1
             Po[6 + r, c] = Pi[6 + r, c] + T * (s3 - Pi[9 + r, c])
-        for r in range(9, 15):
+    for r in range(9, 15):
+        for c in range(15):
             Po[r, c] = Pi[r, c]
     # Po = G F^T = G + T G A^T, column blocks (row by row, in place: each row's new columns
     # need only its own old values)
+    m10, m11, m12 = M1[0], M1[1], M1[2]
+    m13, m14, m15 = M1[3], M1[4], M1[5]
+    m16, m17, m18 = M1[6], M1[7], M1[8]
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
+    m31, m32, m35 = M3[1], M3[2], M3[5]
+    m33, m36, m37 = M3[3], M3[6], M3[7]
     for r in range(15):
         g0, g1, g2 = Po[r, 3], Po[r, 4], Po[r, 5]
         h0, h1, h2 = Po[r, 6], Po[r, 7], Po[r, 8]
+        e0, e1, e2 = Po[r, 12], Po[r, 13], Po[r, 14]
         Po[r, 0] += T * g0
         Po[r, 1] += T * g1
         Po[r, 2] += T * g2
-        for m in range(3):
-            Po[r, 3 + m] += T * (h0 * M1[3 * m] + h1 * M1[3 * m + 1] + h2 * M1[3 * m + 2]
-                                 - (Po[r, 12] * R[3 * m] + Po[r, 13] * R[3 * m + 1]
-                                    + Po[r, 14] * R[3 * m + 2]))
-        for m in range(3):
-            Po[r, 6 + m] += T * (h0 * M3[3 * m] + h1 * M3[3 * m + 1] + h2 * M3[3 * m + 2]
-                                 - Po[r, 9 + m])
+        Po[r, 3] += T * (h0 * m10 + h1 * m11 + h2 * m12 - (e0 * r0 + e1 * r1 + e2 * r2))
+        Po[r, 4] += T * (h0 * m13 + h1 * m14 + h2 * m15 - (e0 * r3 + e1 * r4 + e2 * r5))
+        Po[r, 5] += T * (h0 * m16 + h1 * m17 + h2 * m18 - (e0 * r6 + e1 * r7 + e2 * r8))
+        # M3 = -[w]x has a zero diagonal: h * 0.0 kept (the same arithmetic as a full row)
+        Po[r, 6] += T * (h0 * 0.0 + h1 * m31 + h2 * m32 - Po[r, 9])
+        Po[r, 7] += T * (h0 * m33 + h1 * 0.0 + h2 * m35 - Po[r, 10])
+        Po[r, 8] += T * (h0 * m36 + h1 * m37 + h2 * 0.0 - Po[r, 11])
     for a in range(3):
         Po[3 + a, 3 + a] += qn[1] * T
         Po[6 + a, 6 + a] += qn[0] * T
@@ -266,16 +282,17 @@ def ekf_step(s, k):
     qn[0], qn[1], qn[2], qn[3] = cfg[C_Q_G], cfg[C_Q_A], cfg[C_Q_BG], cfg[C_Q_BA]
     wk = est[E_W:E_W + 27]
     slot = j % n
-    if k != 0:
-        for a in range(6):
-            ru[slot, a] = est[E_U + a]
-        prev = (j - 1) % n
-        predict(rx[prev], rP[prev], ru[slot], T, qn, g, rx[slot], rP[slot], wk)
     # the earliest measurement delivered now
     jm = j + 1
     for r in range(pend.shape[0]):
         if pend[r, 2] != K_FREE and pend[r, 0] <= k:
             jm = min(jm, int(pend[r, 1]) // n_est)
+    if k != 0:
+        for a in range(6):
+            ru[slot, a] = est[E_U + a]
+        if jm >= j:  # (jm < j: the replay below propagates to this tick, from the fused state)
+            prev = (j - 1) % n
+            predict(rx[prev], rP[prev], ru[slot], T, qn, g, rx[slot], rP[slot], wk)
     if jm <= j:
         for jj in range(jm, j + 1):
             sl = jj % n
