@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
+from pathlib import Path
 
 import _bench
+import quadmrac
 from quadmrac import load_scenario, simulate
 from quadmrac.sensing.config import parse
 
@@ -66,7 +68,7 @@ def _text(r: dict) -> None:
         print(f"{x['stack']:8s} {x['case']:6s} {x['steps_per_s']:10.0f} "
               f"{x['ns_per_step']:8.0f} {x['ratio_to_ideal']:14.2f} "
               f"{x['best_ns_per_step']:13.0f} {x['best_ratio_to_ideal']:13.2f}")
-    print(f"  {_bench.machine_line(r['machine'])}")
+    print(f"  {_bench.machine_line(r['machine'])}; quadmrac from {r['src']}")
     ok = all(x["ratio_to_ideal"] >= TARGET for x in r["rows"])
     print(f"  target: every sensing flight >= {TARGET:.0%} of the ideal flight's speed: "
           f"{'met' if ok else 'NOT met'}")
@@ -81,6 +83,7 @@ def main() -> None:
     args = ap.parse_args()
     stacks = [s for s in args.stacks.split(",") if s]
     result = {"machine": _bench.machine(), "seconds": args.seconds,
+              "src": str(Path(quadmrac.__file__).parent),
               "rows": measure(stacks, args.runs, args.seconds), "target": TARGET}
     _bench.emit(result, args.json, _text)
 

@@ -222,7 +222,8 @@ def update_yaw(x, P, dx, z, r, ph, R):
 
 @compiled
 def inject(x, P, dx):
-    """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0."""
+    """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0.
+    P must be exactly symmetric on entry, as :func:`_apply` leaves it."""
     for a in range(3):
         x[X_P + a] += dx[a]
         x[X_V + a] += dx[3 + a]
@@ -240,11 +241,14 @@ def inject(x, P, dx):
         P[r, 6] = a0 + t3 * a1 - t2 * a2
         P[r, 7] = -t3 * a0 + a1 + t1 * a2
         P[r, 8] = t2 * a0 - t1 * a1 + a2
+    # symmetrise: only the theta rows and columns can differ (P is exactly symmetric after
+    # _apply, and G touches nothing else)
     for a in range(15):
-        for b in range(a + 1, 15):
-            m = 0.5 * (P[a, b] + P[b, a])
-            P[a, b] = m
-            P[b, a] = m
+        for b in range(6, 9):
+            if a < b or a > 8:
+                m = 0.5 * (P[a, b] + P[b, a])
+                P[a, b] = m
+                P[b, a] = m
         dx[a] = 0.0
 
 
@@ -318,6 +322,7 @@ def accumulate(s, k):
     then averaged: a delta-velocity over the period); at an estimator tick write the averages
     into ``est[E_U:E_U+6]``, restart, and return True."""
     cfg, st, est = s.cfg, s.state, s.est
+    tick = k % s.icfg[I_N_EST] == 0
     if k != 0:
         R = est[E_W:E_W + 9]
         dq = est[E_DQ:E_DQ + 4]
@@ -326,10 +331,11 @@ def accumulate(s, k):
         for r in range(3):
             est[E_ACC + r] += st[S_IMU + r]
             est[E_ACC + 3 + r] += R[3 * r] * ax + R[3 * r + 1] * ay + R[3 * r + 2] * az
-        T = cfg[C_T_IMU]
-        quat_exp_mul(dq, st[S_IMU] * T, st[S_IMU + 1] * T, st[S_IMU + 2] * T, dq)
+        if not tick:  # (at a tick the integrated rotation restarts below)
+            T = cfg[C_T_IMU]
+            quat_exp_mul(dq, st[S_IMU] * T, st[S_IMU + 1] * T, st[S_IMU + 2] * T, dq)
         est[E_NACC] += 1.0
-    if k % s.icfg[I_N_EST] != 0:
+    if not tick:
         return False
     if k != 0:
         c = est[E_NACC]
