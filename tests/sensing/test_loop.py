@@ -121,3 +121,55 @@ def test_campaign_varies_the_preset_by_name():
         "rtk", "ekf", 10.0)
     with pytest.raises(ValueError, match="sensors.preset"):
         spec.VARIABLES["sensors.preset"][1](sc, "lidar")
+
+
+def test_sensing_compiled_without_the_runtime_neither_leaks_nor_frees_the_flights_arrays():
+    # sensing/ is compiled without Numba's runtime (sensors.compiled): no reference counting
+    # there, which is safe only while none of its compiled functions returns an array (its
+    # NRT caller would release a reference it was never given: a double free) and the
+    # flights' arrays are freed exactly once (the runtime's own counts balance)
+    import ast
+    import gc
+    import inspect
+
+    from numba.core.runtime import _nrt_python, rtsys
+
+    from quadmrac.sensing import complementary, ekf, sense, sensors
+
+    _nrt_python.memsys_enable_stats()  # (what NUMBA_NRT_STATS=1 switches on at start)
+    for kind in ("ekf", "complementary", "truth"):
+        sc = _hover(parse({"preset": "rtk"}, {"kind": kind}), rate=1000.0)
+        simulate(sc, "lqr", duration=0.2, profile="tuned")  # compiled or loaded: not counted
+        gc.collect()
+        a = rtsys.get_allocation_stats()
+        for seed in range(2):
+            simulate(sc.with_(seed=seed), "lqr", duration=0.5, profile="tuned")
+        gc.collect()
+        b = rtsys.get_allocation_stats()
+        assert b.mi_alloc - a.mi_alloc > 0
+        assert b.mi_alloc - a.mi_alloc == b.mi_free - a.mi_free, kind
+        assert b.alloc - a.alloc == b.free - a.free, kind
+    n = 0  # and no compiled function of sensing/ hands an array back (it returns scalars)
+    for mod in (sensors, ekf, sense, complementary):
+        tree = ast.parse(inspect.getsource(mod))
+        for fn in tree.body:
+            obj = getattr(mod, getattr(fn, "name", ""), None)
+            if getattr(obj, "targetoptions", {}).get("_nrt") is not False:
+                continue
+            n += 1
+            arrays = {a.arg for a in fn.args.args}  # every argument may be an array
+            for node in ast.walk(fn):
+                if isinstance(node, (ast.Assign, ast.AnnAssign)) and isinstance(
+                        getattr(node, "value", None), (ast.Subscript, ast.Attribute)):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    for t in targets:  # views and fields: cfg, st = s.cfg, s.state; R = w[0:9]
+                        arrays |= {e.id for e in ast.walk(t) if isinstance(e, ast.Name)}
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Return) and node.value is not None:
+                    names = {e.id for e in ast.walk(node.value) if isinstance(e, ast.Name)
+                             and isinstance(e.ctx, ast.Load)}
+                    bare = isinstance(node.value, ast.Name) or (
+                        isinstance(node.value, ast.Tuple)
+                        and any(isinstance(e, ast.Name) for e in node.value.elts))
+                    assert not (bare and names & arrays), (mod.__name__, fn.name)
+    assert n >= 20

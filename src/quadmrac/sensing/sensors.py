@@ -36,7 +36,10 @@ from numba import njit
 # allocates, and without the runtime Numba does not reference-count the arrays they take apart
 # and pass on (the Sensing fields, slices, rows of the ring buffers): those atomic increments
 # and decrements were half the sensing step's time (docs/sensors.md, Speed). An allocation
-# added to one of them does not compile, which keeps them allocation-free.
+# added to one of them does not compile, which keeps them allocation-free. Rule: they return
+# scalars (or nothing), never an array: their callers, compiled with the runtime, would
+# release a reference to it that was never taken, and free the array under the flight
+# (tests/sensing/test_loop.py checks both).
 compiled = njit(cache=True, _nrt=False)
 
 # cfg (float)
