@@ -38,11 +38,11 @@ Also the low-pass filtered specific force f_m - b_a (body, ``est[E_F:E_F+3]``) I
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ..model.quaternion import matrix_into
 
 from .sensors import (
+    compiled,
     C_G,
     C_Q_A,
     C_Q_BA,
@@ -73,7 +73,7 @@ E_U, E_ACC, E_DQ, E_NACC, E_OUT = 78, 84, 90, 94, 95  # the period's IMU average
 N_EST = 111  # the integrated rotation, the sample count, the output predictor's state
 
 
-@njit(cache=True)
+@compiled
 def quat_exp_mul(q, rx, ry, rz, out):
     """out = q (x) Exp(r), normalised (r a rotation vector; ``out`` may be ``q``)."""
     th = np.sqrt(rx * rx + ry * ry + rz * rz)
@@ -91,13 +91,13 @@ def quat_exp_mul(q, rx, ry, rz, out):
     out[0], out[1], out[2], out[3] = n0 / nn, n1 / nn, n2 / nn, n3 / nn
 
 
-@njit(cache=True)
+@compiled
 def rot(q, R):
     """R(q) into ``R`` (9, row-major)."""
     matrix_into(q[0], q[1], q[2], q[3], R)
 
 
-@njit(cache=True)
+@compiled
 def propagate(xi, u, T, g, xo, w):
     """The nominal state's propagation (module docstring) from xi into xo; R(q) into w[0:9]."""
     R = w[0:9]
@@ -113,7 +113,7 @@ def propagate(xi, u, T, g, xo, w):
     quat_exp_mul(xi[X_Q:X_Q + 4], wx * T, wy * T, wz * T, xo[X_Q:X_Q + 4])
 
 
-@njit(cache=True)
+@compiled
 def predict(xi, Pi, u, T, qn, g, xo, Po, w):
     """One propagation (module docstring) from (xi, Pi) with IMU sample u = [gyro, accel]
     over T into (xo, Po); ``qn`` = [s_g^2, s_a^2, s_bg^2, s_ba^2] (densities squared);
@@ -132,34 +132,50 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
     M3[0], M3[1], M3[2] = 0.0, wz, -wy
     M3[3], M3[4], M3[5] = -wz, 0.0, wx
     M3[6], M3[7], M3[8] = wy, -wx, 0.0
-    # G = F P = P + T A P, into Po
-    for c in range(15):
-        for r in range(3):
+    # G = F P = P + T A P, into Po, row by row (the coefficients of a row held in locals: Po
+    # may alias w for all the compiler knows, so it would reload them at every element)
+    for r in range(3):
+        a0, a1, a2 = M1[3 * r], M1[3 * r + 1], M1[3 * r + 2]
+        b0, b1, b2 = R[3 * r], R[3 * r + 1], R[3 * r + 2]
+        c0, c1, c2 = M3[3 * r], M3[3 * r + 1], M3[3 * r + 2]
+        for c in range(15):
+            p6, p7, p8 = Pi[6, c], Pi[7, c], Pi[8, c]
             Po[r, c] = Pi[r, c] + T * Pi[3 + r, c]
             s1 = 0.0
+            s1 += a0 * p6 - b0 * Pi[12, c]
+            s1 += a1 * p7 - b1 * Pi[13, c]
+            s1 += a2 * p8 - b2 * Pi[14, c]
             s3 = 0.0
-            for m in range(3):
-                s1 += M1[3 * r + m] * Pi[6 + m, c] - R[3 * r + m] * Pi[12 + m, c]
-                s3 += M3[3 * r + m] * Pi[6 + m, c]
+            s3 += c0 * p6
+            s3 += c1 * p7
+            s3 += c2 * p8
             Po[3 + r, c] = Pi[3 + r, c] + T * s1
             Po[6 + r, c] = Pi[6 + r, c] + T * (s3 - Pi[9 + r, c])
-        for r in range(9, 15):
+    for r in range(9, 15):
+        for c in range(15):
             Po[r, c] = Pi[r, c]
     # Po = G F^T = G + T G A^T, column blocks (row by row, in place: each row's new columns
     # need only its own old values)
+    m10, m11, m12 = M1[0], M1[1], M1[2]
+    m13, m14, m15 = M1[3], M1[4], M1[5]
+    m16, m17, m18 = M1[6], M1[7], M1[8]
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
+    m31, m32, m35 = M3[1], M3[2], M3[5]
+    m33, m36, m37 = M3[3], M3[6], M3[7]
     for r in range(15):
         g0, g1, g2 = Po[r, 3], Po[r, 4], Po[r, 5]
         h0, h1, h2 = Po[r, 6], Po[r, 7], Po[r, 8]
+        e0, e1, e2 = Po[r, 12], Po[r, 13], Po[r, 14]
         Po[r, 0] += T * g0
         Po[r, 1] += T * g1
         Po[r, 2] += T * g2
-        for m in range(3):
-            Po[r, 3 + m] += T * (h0 * M1[3 * m] + h1 * M1[3 * m + 1] + h2 * M1[3 * m + 2]
-                                 - (Po[r, 12] * R[3 * m] + Po[r, 13] * R[3 * m + 1]
-                                    + Po[r, 14] * R[3 * m + 2]))
-        for m in range(3):
-            Po[r, 6 + m] += T * (h0 * M3[3 * m] + h1 * M3[3 * m + 1] + h2 * M3[3 * m + 2]
-                                 - Po[r, 9 + m])
+        Po[r, 3] += T * (h0 * m10 + h1 * m11 + h2 * m12 - (e0 * r0 + e1 * r1 + e2 * r2))
+        Po[r, 4] += T * (h0 * m13 + h1 * m14 + h2 * m15 - (e0 * r3 + e1 * r4 + e2 * r5))
+        Po[r, 5] += T * (h0 * m16 + h1 * m17 + h2 * m18 - (e0 * r6 + e1 * r7 + e2 * r8))
+        # M3 = -[w]x has a zero diagonal: h * 0.0 kept (the same arithmetic as a full row)
+        Po[r, 6] += T * (h0 * 0.0 + h1 * m31 + h2 * m32 - Po[r, 9])
+        Po[r, 7] += T * (h0 * m33 + h1 * 0.0 + h2 * m35 - Po[r, 10])
+        Po[r, 8] += T * (h0 * m36 + h1 * m37 + h2 * 0.0 - Po[r, 11])
     for a in range(3):
         Po[3 + a, 3 + a] += qn[1] * T
         Po[6 + a, 6 + a] += qn[0] * T
@@ -167,7 +183,7 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
         Po[12 + a, 12 + a] += qn[3] * T
 
 
-@njit(cache=True)
+@compiled
 def _apply(P, dx, ph, S, y):
     """dx += K y, P -= K (P h)^T with K = P h / S (P symmetric: the upper triangle, mirrored)."""
     inv = 1.0 / S
@@ -180,7 +196,7 @@ def _apply(P, dx, ph, S, y):
             P[b, a] = v
 
 
-@njit(cache=True)
+@compiled
 def update_axis(x, P, dx, i, z, r, ph):
     """Scalar update of error-state component i (< 6: p or v) with measurement z of
     nominal x[i], variance r (``dx`` accumulates the error-state estimate; ``ph`` work)."""
@@ -190,7 +206,7 @@ def update_axis(x, P, dx, i, z, r, ph):
     _apply(P, dx, ph, S, z - x[i] - dx[i])
 
 
-@njit(cache=True)
+@compiled
 def update_yaw(x, P, dx, z, r, ph, R):
     """Scalar update with a heading measurement z [rad] of variance r (module docstring;
     ``R``: work space, 9)."""
@@ -204,9 +220,10 @@ def update_yaw(x, P, dx, z, r, ph, R):
     _apply(P, dx, ph, S, wrap(z - yaw_of(x[6], x[7], x[8], x[9]) - h1 * dx[7] - h2 * dx[8]))
 
 
-@njit(cache=True)
+@compiled
 def inject(x, P, dx):
-    """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0."""
+    """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0.
+    P must be exactly symmetric on entry, as :func:`_apply` leaves it."""
     for a in range(3):
         x[X_P + a] += dx[a]
         x[X_V + a] += dx[3 + a]
@@ -224,15 +241,18 @@ def inject(x, P, dx):
         P[r, 6] = a0 + t3 * a1 - t2 * a2
         P[r, 7] = -t3 * a0 + a1 + t1 * a2
         P[r, 8] = t2 * a0 - t1 * a1 + a2
+    # symmetrise: only the theta rows and columns can differ (P is exactly symmetric after
+    # _apply, and G touches nothing else)
     for a in range(15):
-        for b in range(a + 1, 15):
-            m = 0.5 * (P[a, b] + P[b, a])
-            P[a, b] = m
-            P[b, a] = m
+        for b in range(6, 9):
+            if a < b or a > 8:
+                m = 0.5 * (P[a, b] + P[b, a])
+                P[a, b] = m
+                P[b, a] = m
         dx[a] = 0.0
 
 
-@njit(cache=True)
+@compiled
 def fuse(s, x, P, row):
     """Fuse ``pend`` row ``row`` (position [and velocity], or heading) into (x, P)."""
     cfg, pend, est = s.cfg, s.pend, s.est
@@ -249,7 +269,7 @@ def fuse(s, x, P, row):
     inject(x, P, dx)
 
 
-@njit(cache=True)
+@compiled
 def ekf_step(s, k):
     """The EKF at estimator tick k (a plant step, a multiple of ``icfg[I_N_EST]``; the IMU
     samples of the period averaged in ``est[E_U:E_U+6]`` by :func:`accumulate`): propagate,
@@ -266,16 +286,17 @@ def ekf_step(s, k):
     qn[0], qn[1], qn[2], qn[3] = cfg[C_Q_G], cfg[C_Q_A], cfg[C_Q_BG], cfg[C_Q_BA]
     wk = est[E_W:E_W + 27]
     slot = j % n
-    if k != 0:
-        for a in range(6):
-            ru[slot, a] = est[E_U + a]
-        prev = (j - 1) % n
-        predict(rx[prev], rP[prev], ru[slot], T, qn, g, rx[slot], rP[slot], wk)
     # the earliest measurement delivered now
     jm = j + 1
     for r in range(pend.shape[0]):
         if pend[r, 2] != K_FREE and pend[r, 0] <= k:
             jm = min(jm, int(pend[r, 1]) // n_est)
+    if k != 0:
+        for a in range(6):
+            ru[slot, a] = est[E_U + a]
+        if jm >= j:  # (jm < j: the replay below propagates to this tick, from the fused state)
+            prev = (j - 1) % n
+            predict(rx[prev], rP[prev], ru[slot], T, qn, g, rx[slot], rP[slot], wk)
     if jm <= j:
         for jj in range(jm, j + 1):
             sl = jj % n
@@ -294,13 +315,14 @@ def ekf_step(s, k):
         est[E_OUT + a] = rx[slot, a]
 
 
-@njit(cache=True)
+@compiled
 def accumulate(s, k):
     """Add the IMU sample of plant step k to the estimator period's average (the gyro's mean;
     the specific force rotated into the period's first body frame by the integrated gyro,
     then averaged: a delta-velocity over the period); at an estimator tick write the averages
     into ``est[E_U:E_U+6]``, restart, and return True."""
     cfg, st, est = s.cfg, s.state, s.est
+    tick = k % s.icfg[I_N_EST] == 0
     if k != 0:
         R = est[E_W:E_W + 9]
         dq = est[E_DQ:E_DQ + 4]
@@ -309,10 +331,11 @@ def accumulate(s, k):
         for r in range(3):
             est[E_ACC + r] += st[S_IMU + r]
             est[E_ACC + 3 + r] += R[3 * r] * ax + R[3 * r + 1] * ay + R[3 * r + 2] * az
-        T = cfg[C_T_IMU]
-        quat_exp_mul(dq, st[S_IMU] * T, st[S_IMU + 1] * T, st[S_IMU + 2] * T, dq)
+        if not tick:  # (at a tick the integrated rotation restarts below)
+            T = cfg[C_T_IMU]
+            quat_exp_mul(dq, st[S_IMU] * T, st[S_IMU + 1] * T, st[S_IMU + 2] * T, dq)
         est[E_NACC] += 1.0
-    if k % s.icfg[I_N_EST] != 0:
+    if not tick:
         return False
     if k != 0:
         c = est[E_NACC]
@@ -324,7 +347,7 @@ def accumulate(s, k):
     return True
 
 
-@njit(cache=True)
+@compiled
 def output_predict(s):
     """Between estimator ticks: the output state ``est[E_OUT:]`` propagated with the IMU
     sample just taken (nominal kinematics, no covariance), as PX4's output predictor."""
