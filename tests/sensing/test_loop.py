@@ -104,13 +104,9 @@ def test_sensing_compiled_without_the_runtime_neither_leaks_nor_frees_the_flight
     # there, which is safe only while none of its compiled functions returns an array (its
     # NRT caller would release a reference it was never given: a double free) and the
     # flights' arrays are freed exactly once (the runtime's own counts balance)
-    import ast
     import gc
-    import inspect
 
     from numba.core.runtime import _nrt_python, rtsys
-
-    from quadmrac.sensing import complementary, ekf, sense, sensors
 
     _nrt_python.memsys_enable_stats()  # (what NUMBA_NRT_STATS=1 switches on at start)
     for kind in ("ekf", "complementary", "truth"):
@@ -125,27 +121,4 @@ def test_sensing_compiled_without_the_runtime_neither_leaks_nor_frees_the_flight
         assert b.mi_alloc - a.mi_alloc > 0
         assert b.mi_alloc - a.mi_alloc == b.mi_free - a.mi_free, kind
         assert b.alloc - a.alloc == b.free - a.free, kind
-    n = 0  # and no compiled function of sensing/ hands an array back (it returns scalars)
-    for mod in (sensors, ekf, sense, complementary):
-        tree = ast.parse(inspect.getsource(mod))
-        for fn in tree.body:
-            obj = getattr(mod, getattr(fn, "name", ""), None)
-            if getattr(obj, "targetoptions", {}).get("_nrt") is not False:
-                continue
-            n += 1
-            arrays = {a.arg for a in fn.args.args}  # every argument may be an array
-            for node in ast.walk(fn):
-                if isinstance(node, (ast.Assign, ast.AnnAssign)) and isinstance(
-                        getattr(node, "value", None), (ast.Subscript, ast.Attribute)):
-                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
-                    for t in targets:  # views and fields: cfg, st = s.cfg, s.state; R = w[0:9]
-                        arrays |= {e.id for e in ast.walk(t) if isinstance(e, ast.Name)}
-            for node in ast.walk(fn):
-                if isinstance(node, ast.Return) and node.value is not None:
-                    names = {e.id for e in ast.walk(node.value) if isinstance(e, ast.Name)
-                             and isinstance(e.ctx, ast.Load)}
-                    bare = isinstance(node.value, ast.Name) or (
-                        isinstance(node.value, ast.Tuple)
-                        and any(isinstance(e, ast.Name) for e in node.value.elts))
-                    assert not (bare and names & arrays), (mod.__name__, fn.name)
-    assert n >= 20
+    # and that none of its compiled functions hands an array back: tests/test_runtime_free.py

@@ -49,7 +49,16 @@ def hover_state(position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
     return x
 
 
-@njit(cache=True)
+# The kernels a plant step runs (derivative_into, rk4_step_into) are compiled without Numba's
+# runtime (NRT): no reference counting of the arrays and rows they are handed or slice, which
+# cost most of a step (measured: docs/design-changes.md, "The plant step without Numba's
+# runtime"). Such a function must not allocate an array and must never return one (its
+# callers, compiled with the runtime, would free it twice): they write into ``out`` and return
+# nothing; _derivative and _rk4_step_work are the same with ``out`` returned, for Python.
+kernel = njit(cache=True, _nrt=False)
+
+
+@kernel
 def ground_effect_factor(z, p):
     """f_GE(z) of eq. 15: 1 / (1 - gamma (R / 4z)^2) for 0.5 R <= z <= 6 R, else 1."""
     if p[P_GROUND_EFFECT] == 0.0:
@@ -92,8 +101,9 @@ def rotor_speeds_from_controls(u, p, out):
     return out
 
 
-@njit(cache=True)
-def _derivative(x, w_rotor, p, force, torque, out):
+@kernel
+def derivative_into(x, w_rotor, p, force, torque, out):
+    """dx/dt of eq. 1-20 (or the rigid body, P_MODEL = 1) into ``out``."""
     m, g = p[P_M], p[P_G]
     jxx, jyy, jzz = p[P_JXX], p[P_JYY], p[P_JZZ]
     drag = p[P_DRAG]
@@ -129,7 +139,7 @@ def _derivative(x, w_rotor, p, force, torque, out):
     if x[2] <= 0.0 and vz <= 0.0 and az <= 0.0:  # resting on the ground
         for i in range(N_STATE):
             out[i] = 0.0
-        return out
+        return
 
     out[0], out[1], out[2] = vx, vy, vz
     out[3], out[4], out[5] = ax, ay, az
@@ -140,6 +150,11 @@ def _derivative(x, w_rotor, p, force, torque, out):
     out[10] = tx / jxx
     out[11] = ty / jyy
     out[12] = tz / jzz
+
+
+@njit(cache=True)
+def _derivative(x, w_rotor, p, force, torque, out):
+    derivative_into(x, w_rotor, p, force, torque, out)
     return out
 
 
@@ -152,17 +167,25 @@ def _rk4_step(x, w_rotor, p, dt, force, torque, out):
 @njit(cache=True)
 def _rk4_step_work(x, w_rotor, p, dt, force, torque, out, work):
     """:func:`_rk4_step` with caller-provided scratch space ``work`` (5, 13): no allocation."""
+    rk4_step_into(x, w_rotor, p, dt, force, torque, out, work)
+    return out
+
+
+@kernel
+def rk4_step_into(x, w_rotor, p, dt, force, torque, out, work):
+    """One RK4 step from x into ``out`` (scratch space ``work``, (5, 13)), the quaternion
+    renormalised and the ground contact applied: what the flight loop runs every plant step."""
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
-    _derivative(x, w_rotor, p, force, torque, k1)
+    derivative_into(x, w_rotor, p, force, torque, k1)
     for i in range(N_STATE):
         tmp[i] = x[i] + 0.5 * dt * k1[i]
-    _derivative(tmp, w_rotor, p, force, torque, k2)
+    derivative_into(tmp, w_rotor, p, force, torque, k2)
     for i in range(N_STATE):
         tmp[i] = x[i] + 0.5 * dt * k2[i]
-    _derivative(tmp, w_rotor, p, force, torque, k3)
+    derivative_into(tmp, w_rotor, p, force, torque, k3)
     for i in range(N_STATE):
         tmp[i] = x[i] + dt * k3[i]
-    _derivative(tmp, w_rotor, p, force, torque, k4)
+    derivative_into(tmp, w_rotor, p, force, torque, k4)
     for i in range(N_STATE):
         out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     n = np.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
@@ -172,14 +195,13 @@ def _rk4_step_work(x, w_rotor, p, dt, force, torque, out, work):
         out[2] = 0.0
         for i in (3, 4, 5, 10, 11, 12):
             out[i] = 0.0
-    return out
 
 
 @njit(cache=True)
 def _rk4_batch(x, w_rotor, p, dt, force, torque, out):
     work = np.empty((5, N_STATE))
     for k in range(x.shape[0]):
-        _rk4_step_work(x[k], w_rotor[k], p[k], dt, force[k], torque[k], out[k], work)
+        rk4_step_into(x[k], w_rotor[k], p[k], dt, force[k], torque[k], out[k], work)
     return out
 
 

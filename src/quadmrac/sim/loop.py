@@ -44,7 +44,7 @@ from numba import njit, prange
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_QD, CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P, Law)
-from ..model.plant import N_STATE, _rk4_step_work, controls_from_rotor_speeds, ground_effect_factor
+from ..model.plant import N_STATE, rk4_step_into, controls_from_rotor_speeds, ground_effect_factor
 from ..sensing.sense import measurement_into, sense
 from ..sensing.sensors import I_ON, Sensing
 from ..world.world import World, world_measure, world_rotors, world_step
@@ -171,7 +171,7 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
         if k == n_steps:
             break
         vz_before = x[5]
-        _rk4_step_work(x, wr, p, dt, force, torque, xn, work)
+        rk4_step_into(x, wr, p, dt, force, torque, xn, work)
         finite = True
         for c in range(N_STATE):
             if not np.isfinite(xn[c]):

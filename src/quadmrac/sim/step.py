@@ -50,7 +50,7 @@ from numba import njit
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P)
-from ..model.plant import N_STATE, _rk4_step_work
+from ..model.plant import N_STATE, rk4_step_into
 from ..world.world import (E_FAULT, E_PAYLOAD, E_SENS, E_WIND, NONE, world_measure, world_rotors,
                            world_step)
 
@@ -189,7 +189,7 @@ def advance(x, wr, p, dt, force, torque, xn, work, ref, j):
     crash (touching the ground faster than CRASH_SPEED), a runaway (farther than
     RUNAWAY_DISTANCE). The status (DIVERGENCE_REASONS); x = xn when it is 0."""
     vz_before = x[5]
-    _rk4_step_work(x, wr, p, dt, force, torque, xn, work)
+    rk4_step_into(x, wr, p, dt, force, torque, xn, work)
     status = 0
     finite = True
     for c in range(N_STATE):
