@@ -43,12 +43,13 @@ from numba import njit, prange
 
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_QD, CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
-                           OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P, Law)
-from ..model.plant import N_STATE, rk4_step_into, controls_from_rotor_speeds, ground_effect_factor
+                           OUT_MOMENTS_PRIORITISED, OUT_ROTORS, Law)
+from ..model.plant import N_STATE, controls_from_rotor_speeds, ground_effect_factor
 from ..sensing.sense import measurement_into, sense
 from ..sensing.sensors import I_ON, Sensing
 from ..world.world import World, world_measure, world_rotors, world_step
-from .step import CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, UNKNOWN_OUTPUT, world_flags
+from .step import (CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, UNKNOWN_OUTPUT, advance,
+                   world_flags)
 
 __all__ = ["CRASH_SPEED", "DIVERGENCE_REASONS", "LOGS", "RUNAWAY_DISTANCE", "kernels"]
 
@@ -170,29 +171,13 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
             break
         if k == n_steps:
             break
-        vz_before = x[5]
-        rk4_step_into(x, wr, p, dt, force, torque, xn, work)
-        finite = True
-        for c in range(N_STATE):
-            if not np.isfinite(xn[c]):
-                finite = False
-        if not finite:
-            status = 1
-        elif xn[6] ** 2 + xn[9] ** 2 - xn[7] ** 2 - xn[8] ** 2 < 0.0:
-            status = 2
-        elif xn[2] == 0.0 and vz_before < -CRASH_SPEED:
-            status = 3
-        else:  # against the desired position at the last log tick
-            j = min(((k + 1) // log_every) * pos_per_log, n_ref - 1)
-            ex = xn[0] - ref[j, REF_P]
-            ey = xn[1] - ref[j, REF_P + 1]
-            ez = xn[2] - ref[j, REF_P + 2]
-            if ex * ex + ey * ey + ez * ez > RUNAWAY_DISTANCE ** 2:
-                status = 4
+        # the plant step and the divergence checks against the desired position at the last
+        # log tick (x moves on to xn if the flight goes on)
+        status = advance(x, wr, p, dt, force, torque, xn, work, ref,
+                         min(((k + 1) // log_every) * pos_per_log, n_ref - 1))
         if status != 0:
             k_end = k + 1
             break
-        x[:] = xn
     return n_log, status, k_end
 
 

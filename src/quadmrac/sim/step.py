@@ -50,7 +50,7 @@ from numba import njit
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P)
-from ..model.plant import N_STATE, rk4_step_into
+from ..model.plant import N_STATE, kernel, rk4_step_into
 from ..world.world import (E_FAULT, E_PAYLOAD, E_SENS, E_WIND, NONE, world_measure, world_rotors,
                            world_step)
 
@@ -182,7 +182,7 @@ def actuate(due, last, static, faulty, world, t, x, p_nom, u, w, wr, p, force, t
         world_step(world, t, x, p, force, torque)
 
 
-@njit(cache=True)
+@kernel
 def advance(x, wr, p, dt, force, torque, xn, work, ref, j):
     """The RK4 plant step from x into xn and the divergence checks against the desired
     position ``ref[j]``: a non-finite state, an attitude flip (body z below the horizon), a
