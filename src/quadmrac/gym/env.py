@@ -14,7 +14,7 @@ from gymnasium import spaces
 from ..sim.loop import DIVERGENCE_REASONS
 from .fleet import OBS_HIGH, Fleet, check_noise
 
-_OPTIONS = ("init_noise",)
+_OPTIONS = ("init_noise", "sensor_seed")
 
 
 def reset_noise(options, default: float) -> float:
@@ -26,6 +26,23 @@ def reset_noise(options, default: float) -> float:
             raise ValueError(f"reset options: unknown key {key!r}; allowed: "
                              f"{', '.join(_OPTIONS)}")
     return check_noise(options["init_noise"]) if "init_noise" in options else default
+
+
+def check_sensor_seed(seed):
+    """``options["sensor_seed"]``: None, or an integer in [0, 2^64)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+            or not 0 <= int(seed) < 2 ** 64:
+        raise ValueError(f"reset options: sensor_seed must be an integer in [0, 2^64) or "
+                         f"None, got {seed!r}")
+    return int(seed)
+
+
+def truth_info(fleet: Fleet, i=slice(None)) -> dict:
+    """With sensors (the observation is the estimate's): the true state and the observation
+    of the truth (what the reward is computed from), for diagnostics."""
+    return {"state": fleet.xs[i].copy(), "true_obs": fleet.tobs[i].copy()}
 
 
 def spaces_of(fleet: Fleet) -> tuple[spaces.Box, spaces.Box]:
@@ -41,8 +58,16 @@ class QuadmracTrackEnv(gym.Env):
     Parameters
     ----------
     scenario : str, Path or Scenario
-        A shipped name, a TOML path or a Scenario (no ``[sensors]``: the observation is the
-        true state). Default ``"helical"``.
+        A shipped name, a TOML path or a Scenario. Default ``"helical"``. With the sensors
+        and estimator of issue 18 (``[sensors] preset`` or channel tables, ``[estimator]``)
+        they fly as in ``simulate``: every plant step, and the inner laws and the rate loop
+        get the estimate; the observation is then the estimate's (the latest, from the env
+        step's last plant step) and the reward the truth's; ``info`` has the true ``state``
+        and ``true_obs`` (the observation of the truth). Each episode's sensors are seeded by
+        a draw of the reset's generator (``info["sensor_seed"]`` at reset), or by
+        ``reset(options={"sensor_seed": n})`` (``simulate`` flies the scenario's ``seed``).
+        The issue-12 ``[sensors]`` noise keys: only the inner laws see them; the observation
+        is the true state's.
     profile : {"tuned", "paper"}
         The profile of the inner stack (``inner``).
     action : {"rates", "moments", "offset"} or None
@@ -84,10 +109,15 @@ class QuadmracTrackEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         f = self.fleet
-        f.reset_vehicle(0, self.np_random, reset_noise(options, f.init_noise))
+        noise = reset_noise(options, f.init_noise)
+        f.reset_vehicle(0, self.np_random, noise,
+                        check_sensor_seed((options or {}).get("sensor_seed")))
         f.run(self._idle)
         self._done = False
-        return f.obs[0].copy(), {"t": 0.0}
+        info = {"t": 0.0}
+        if f.sensing:
+            info.update(truth_info(f, 0), sensor_seed=int(f.sensor_seeds[0]))
+        return f.obs[0].copy(), info
 
     def step(self, action):
         if self._done is None:
@@ -105,6 +135,8 @@ class QuadmracTrackEnv(gym.Env):
         info = {"t": float(f.ks[0, 0]) * f.dt}
         if terminated:
             info["diverged_reason"] = DIVERGENCE_REASONS[status]
+        if f.sensing:
+            info.update(truth_info(f, 0))
         return f.obs[0].copy(), float(f.rew[0]), terminated, truncated, info
 
     # ----- extras ----------------------------------------------------------------------

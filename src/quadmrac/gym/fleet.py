@@ -28,7 +28,12 @@ from ..sim.step import world_flags
 from ..sim.prepare import networks as _networks
 from ..sim.prepare import period as _period
 from ..sim.prepare import robust_law as _robust
+from ..sim.prepare import sensing as _sensing
+from ..sim.prepare import sensing_bytes as _sensing_bytes
 from ..sim.prepare import world as _world
+from ..sensing.sense import build as _build_sensing
+from ..sensing.sense import off as _sensing_off
+from ..sensing.sensors import Sensing
 from ..world.scenario import Scenario, load_scenario
 from . import kernels as K
 
@@ -74,10 +79,6 @@ def _scenario(scenario, duration) -> Scenario:
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
             _fail("duration", f"must be a finite number > 0 [s] or None, got {duration!r}")
         sc = sc.with_(duration=float(duration))
-    if getattr(sc, "sensing", None) is not None:  # the gym kernel carries no Sensing arrays
-        _fail("scenario", f"'{sc.name}' has issue-18 sensors ([sensors] preset / channel "
-              "tables, [estimator]): not supported by the gym environments yet; use "
-              "quadmrac.simulate, or the issue-12 [sensors] noise keys")
     return sc
 
 
@@ -131,8 +132,9 @@ class Fleet:
         n_sim = n_steps // pos_every + 1  # simulate's reference rows (and wind altitude)
         n_pos = max(n_sim, (self.n_act * every - 1) // pos_every + 1)
         # the size budget, before anything sized by duration, step_dt or num_envs is made
+        self.sensing = sc.sensing is not None  # issue 18: sensors and estimator per vehicle
         per_vehicle = 8 * (7 * N_STATE + K.N_MEM + 2 * sc.params.to_array().shape[0] + 16
-                           + K.N_OBS)
+                           + 2 * K.N_OBS) + _sensing_bytes(sc, dt)
         budget.check(f"QuadmracTrackEnv: duration {sc.duration:g} s, step_dt {every * dt:g} "
                      f"s, num_envs {self.n}", 8 * 15 * (n_pos + self.n_act + 1)
                      + self.n * per_vehicle, hint="reference tables and vehicle arrays")
@@ -191,13 +193,19 @@ class Fleet:
         self.xs = np.zeros((self.n, N_STATE))
         self.mem = np.zeros((self.n, K.N_MEM))
         self.work = np.zeros((self.n, 5, N_STATE))
-        self.ks = np.zeros((self.n, 2), dtype=np.int64)
+        self.ks = np.zeros((self.n, 3), dtype=np.int64)  # k, env steps, status
         self.now = np.zeros((self.n, wo.now.shape[0]))
         self.buf = np.zeros((self.n,) + wo.buf.shape)  # the sensors' delay lines
         self.actions = np.zeros((self.n, 4))
-        self.obs = np.zeros((self.n, K.N_OBS), dtype=np.float32)
+        # with sensors: obs is the estimate's, tobs the truth's (the reward's; info)
+        self.obs2 = np.zeros((2 if self.sensing else 1, self.n, K.N_OBS), dtype=np.float32)
+        self.obs, self.tobs = self.obs2[0], self.obs2[-1]
+        # each vehicle's Sensing (stacked; off: icfg[I_ON] = 0), rebuilt at every reset
+        one = _sensing(sc, dt, sc.seed) if self.sensing else _sensing_off()
+        self.sens = Sensing(*(np.repeat(f[None], self.n, axis=0) for f in one))
+        self.sensor_seeds = np.zeros(self.n, dtype=np.uint64)
         self.rew = np.zeros(self.n)
-        self.status = np.zeros(self.n, dtype=np.int64)
+        self.status = self.ks[:, 2]  # a view: the kernel writes it
 
     # ----- reset, in Python ---------------------------------------------------------------
     def _laws(self, x0):
@@ -225,13 +233,27 @@ class Fleet:
             x0[6:10] = q / np.linalg.norm(q)
         return x0
 
-    def reset_vehicle(self, i: int, rng: np.random.Generator, noise: float) -> None:
-        """Vehicle i back to t = 0 at a drawn initial state (the inner laws rebuilt for it)."""
+    def reset_vehicle(self, i: int, rng: np.random.Generator, noise: float,
+                      sensor_seed=None) -> None:
+        """Vehicle i back to t = 0 at a drawn initial state (the inner laws rebuilt for it).
+        With sensors, their state and estimator start over at that state, seeded by a draw
+        of ``rng`` (after the initial state's), or by ``sensor_seed`` if given (the draw is
+        made all the same)."""
         x0 = self.initial_state(rng, noise)
         self.xs[i] = x0
         self.ks[i] = 0
         self.mem[i] = 0.0
         self.mem[i, K.M_PCMD + CMD_QD] = 1.0
+        if self.sensing:
+            seed = int(rng.integers(0, 2 ** 63))
+            if sensor_seed is not None:
+                seed = int(sensor_seed)
+            sc = self.scenario
+            one = _build_sensing(sc.sensing, self.dt, seed, x0, float(sc.params.g))
+            for stacked, f in zip(self.sens, one):
+                stacked[i] = f
+            self.sensor_seeds[i] = seed
+            self.mem[i, K.M_XM:K.M_XM + N_STATE] = x0  # the estimator's initial state
         n_p = self.p_nom.shape[0]
         self.now[i, :n_p] = self.world.p0
         self.now[i, n_p:] = 0.0
@@ -250,12 +272,13 @@ class Fleet:
                 wo.table, self.now, wo.wind, wo.env, self.buf, lw["pos_cfg"],
                 lw["pos_icfg"], lw["pos_state"], lw["pos_work"], lw["att_cfg"], lw["att_icfg"],
                 lw["att_state"], lw["att_work"], self.xs, self.mem, self.work, self.ks,
-                self.actions, active, self.obs, self.rew, self.status)
+                self.actions, active, self.sens, self.obs2, self.rew)
         st = self.stack
-        serial, parallel = (K.kernels(st.position, st.attitude) if st is not None
-                            else K.kernels())
+        serial, parallel = (K.kernels(st.position, st.attitude, self.sensing) if st is not None
+                            else K.kernels(sensing=self.sensing))
         what = f"the Gymnasium step for '{st.name}'" + (f" ({st.profile})" if st.profile else "") \
             if st is not None else f"the Gymnasium step ('{self.action}' actions)"
+        what += " with sensors" if self.sensing else ""
         if threads == 0:
             loop.announce(serial, what)
             serial(*args)

@@ -5,24 +5,36 @@
 are the same function compiled twice. For each active vehicle they hold the action for
 ``every`` plant steps and run, per plant step k (the order of :mod:`quadmrac.sim.loop`):
 
+    sensors and estimator (issue 18, if the scenario has them: :func:`quadmrac.sensing.sense.sense`
+    every plant step, inside the shared command) ->
     command (rates: the P rate loop at the attitude ticks; moments: at the env step's start;
     offset: the inner stack's position and attitude laws at their ticks, on the reference
-    moved by the action, seeing the sensors' measurement if the scenario has [sensors]) ->
+    moved by the action, seeing the issue-18 estimate, or the issue-12 sensors' measurement
+    if the scenario has those; the rate loop sees the issue-18 estimate too) ->
     allocation (eq. 18, nominal parameters) -> rotor faults -> world step (true parameters,
     disturbance and wind at t = k dt) -> RK4 plant step -> the loop's divergence checks.
 
 The inner stack's command, the actuation and the plant step are the cascade step of
 :mod:`quadmrac.sim.step`, the flight loop's own (so a vehicle flies exactly as ``simulate``).
 
-Then, for every vehicle (active or just reset), the observation and the step cost. A vehicle
+Then, for every vehicle (active or just reset), the observation and the step cost: with the
+issue-18 sensors the observation is the estimate's (the latest: from the env step's last plant
+step; at a reset, the estimator's initial state) and the cost the true state's (its
+observation into ``obs[1]``). A vehicle
 whose step diverged keeps the last state that passed the checks (as the flight loop's log
 ends there), so its observation stays finite.
 
 Layouts (one row per vehicle): ``xs`` (N, 13) plant states; ``mem`` (N, N_MEM) command memory
-(see the M_* offsets); ``work`` (N, 5, 13) RK4 scratch; ``ks`` (N, 2) [plant step k, env steps
-taken]; ``now`` (N, n_p + 6) the world's parameters, force and torque over the current plant
+(see the M_* offsets); ``work`` (N, 5, 13) RK4 scratch; ``ks`` (N, 3) [plant step k, env steps
+taken, the last step's status]; ``now`` (N, n_p + 6) the world's parameters, force and torque over the current plant
 step; ``buf`` (N, delay + 1, 13) the sensors' delay lines. ``cfg`` / ``icfg`` (the C_* / I_*
-indices) and the world's other arrays are shared. With [sensors], the noise of every vehicle
+indices) and the world's other arrays are shared. ``sens``: a
+:class:`~quadmrac.sensing.sensors.Sensing` whose arrays are stacked (N, ...), each vehicle's
+own (rebuilt and seeded at its reset, in Python; off for every vehicle, ``icfg[I_ON] = 0``,
+without issue-18 sensors). ``obs`` (1, N, 22) float32, the observations; with issue-18 sensors
+(2, N, 22): the estimate's, then the truth's. ``rew`` (N,) the rewards. (Not a tuple of these:
+in a parallel loop, an item written into an array taken from a tuple argument is lost, Numba
+0.68; writes through a view of it are kept, as the Sensing's are.) With the issue-12 [sensors], the noise of every vehicle
 comes from Numba's random stream of the thread that steps it, seeded at each vehicle's reset
 (k = 0) with the scenario's seed: one env flies exactly as ``simulate``, but the vehicles of a
 vector env share a stream per thread (their noise is not that of N single envs).
@@ -37,6 +49,7 @@ from ..control.law import CMD_WIDTH, OUT_MOMENTS, REF_A, REF_P, REF_V, REF_YAW, 
 from ..model.params import P_CAP, P_DRAG, P_JXX, P_JYY, P_JZZ, P_MODEL
 from ..model.plant import N_STATE
 from ..sim import loop, step
+from ..sensing.sensors import I_ON, Sensing
 from ..sim.step import actuate, advance
 from ..world.world import World
 
@@ -83,9 +96,10 @@ def _rate_tick(c, p, x, a, u):
         u[3] += wx * jy * wy - wy * jx * wx
 
 
-def _advance_py(ic, c, p_nom, ref_pos, ref_env, wo, pl, al, x, m, work, kk, a):
+def _advance_py(ic, c, p_nom, ref_pos, ref_env, wo, se, pl, al, x, m, work, kk, a):
     """One env step of one vehicle (``ic[I_EVERY]`` plant steps); the divergence status."""
     mode = ic[I_MODE]
+    estimating = se.icfg[I_ON] != 0  # issue-18 sensors: laws and rate loop see the estimate
     pos_every, att_every = ic[I_POS_EVERY], ic[I_ATT_EVERY]
     has_att = ic[I_HAS_ATT] != 0
     static, faulty, sensing = ic[I_STATIC] != 0, ic[I_FAULTY] != 0, ic[I_SENSING] != 0
@@ -130,11 +144,18 @@ def _advance_py(ic, c, p_nom, ref_pos, ref_env, wo, pl, al, x, m, work, kk, a):
                 for j in range(3):
                     row[REF_P + j] += a[j] * c[C_OFFSET]
             status = command(wo, sensing, k, x, xm, pl, al, pos_due, att_due, rows, 0, pcmd,
-                             acmd, u, w)
+                             acmd, u, w, se)
             due = pos_due or att_due
-        elif mode == MODE_RATES and k % att_every == 0:
-            _rate_tick(c, p_nom, x, a, u)
-            due = True
+        else:
+            if estimating:  # the sensors and estimator only (no law is due): the estimate xm
+                command(wo, False, k, x, xm, pl, al, False, False, rows, 0, pcmd, acmd, u, w,
+                        se)
+            if mode == MODE_RATES and k % att_every == 0:
+                if estimating:
+                    _rate_tick(c, p_nom, xm, a, u)
+                else:
+                    _rate_tick(c, p_nom, x, a, u)
+                due = True
         # the inner stack's allocation (eq. 18 or the prioritising one, the achieved U into
         # pcmd); the agent's own thrust and moments (or rates): eq. 18
         actuate(due, last if mode == MODE_OFFSET else OUT_MOMENTS, static, faulty, wo, k * dt,
@@ -198,28 +219,40 @@ def observe(c, ref_env, x, n, a, n_a, o):
 
 def _vehicle_py(i, icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_now, w_wind,
              w_env, w_buf, pos_cfg, pos_icfg, pos_state, pos_work, att_cfg, att_icfg,
-             att_state, att_work, xs, mem, work, ks, actions, active, obs, rew, status):
+             att_state, att_work, xs, mem, work, ks, actions, active, sens, obs, rew):
     """Vehicle i's env step (if active) and observation, reward and status."""
     n_act = icfg[I_N_ACT]
     n_a = icfg[I_N_A]
     a = actions[i]
+    estimating = sens.icfg[i, I_ON] != 0
+    xm = mem[i, M_XM:M_XM + N_STATE]
     if active[i]:
+        se = Sensing(sens.cfg[i], sens.icfg[i], sens.state[i], sens.rng[i], sens.pend[i],
+                     sens.est[i], sens.ring_x[i], sens.ring_P[i], sens.ring_u[i])
         wo = World(w_p0, w_sched, w_table, w_now[i], w_wind, w_env, w_buf[i],
                    icfg[I_SEED:I_SEED + 1])
         pl = Law(icfg[I_POS_ID], icfg[I_POS_OUT], pos_cfg[i], pos_icfg[i], pos_state[i],
                  pos_work[i])
         al = Law(icfg[I_ATT_ID], icfg[I_ATT_OUT], att_cfg[i], att_icfg[i], att_state[i],
                  att_work[i])
-        st = _advance(icfg, cfg, p_nom, ref_pos, ref_env, wo, pl, al, xs[i], mem[i], work[i],
-                      ks[i], a)
-        status[i] = st
-        cost = observe(cfg, ref_env, xs[i], ks[i, 1], a, n_a, obs[i])
+        st = _advance(icfg, cfg, p_nom, ref_pos, ref_env, wo, se, pl, al, xs[i], mem[i],
+                      work[i], ks[i], a)
+        ks[i, 2] = st
+        if estimating:  # the reward from the truth, the observation from the estimate
+            cost = observe(cfg, ref_env, xs[i], ks[i, 1], a, n_a, obs[1, i])
+            observe(cfg, ref_env, xm, ks[i, 1], a, n_a, obs[0, i])
+        else:
+            cost = observe(cfg, ref_env, xs[i], ks[i, 1], a, n_a, obs[0, i])
         rew[i] = -cost
         if st != 0:  # ending early never pays: the largest cost for every step left
             rew[i] -= cfg[C_COST_MAX] * (n_act - ks[i, 1])
     else:
-        status[i] = 0
-        observe(cfg, ref_env, xs[i], ks[i, 1], a, n_a, obs[i])
+        ks[i, 2] = 0
+        if estimating:
+            observe(cfg, ref_env, xs[i], ks[i, 1], a, n_a, obs[1, i])
+            observe(cfg, ref_env, xm, ks[i, 1], a, n_a, obs[0, i])
+        else:
+            observe(cfg, ref_env, xs[i], ks[i, 1], a, n_a, obs[0, i])
         rew[i] = 0.0
 
 
@@ -230,22 +263,22 @@ def _vehicle_py(i, icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w
 # a parallel loop's arrays noalias, so LLVM keeps the parameters in registers across RK4.
 def _serial_py(icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_now, w_wind,
                 w_env, w_buf, pos_cfg, pos_icfg, pos_state, pos_work, att_cfg, att_icfg,
-                att_state, att_work, xs, mem, work, ks, actions, active, obs, rew, status):
+                att_state, att_work, xs, mem, work, ks, actions, active, sens, obs, rew):
     """One env step of every vehicle, in turn (the single env)."""
     for i in range(xs.shape[0]):
         _vehicle(i, icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_now, w_wind,
                  w_env, w_buf, pos_cfg, pos_icfg, pos_state, pos_work, att_cfg, att_icfg,
-                 att_state, att_work, xs, mem, work, ks, actions, active, obs, rew, status)
+                 att_state, att_work, xs, mem, work, ks, actions, active, sens, obs, rew)
 
 
 def _parallel_py(icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_now, w_wind,
                   w_env, w_buf, pos_cfg, pos_icfg, pos_state, pos_work, att_cfg, att_icfg,
-                  att_state, att_work, xs, mem, work, ks, actions, active, obs, rew, status):
+                  att_state, att_work, xs, mem, work, ks, actions, active, sens, obs, rew):
     """One env step of every vehicle, in parallel threads (the vector env)."""
     for i in prange(xs.shape[0]):
         _vehicle(i, icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_now, w_wind,
                  w_env, w_buf, pos_cfg, pos_icfg, pos_state, pos_work, att_cfg, att_icfg,
-                 att_state, att_work, xs, mem, work, ks, actions, active, obs, rew, status)
+                 att_state, att_work, xs, mem, work, ks, actions, active, sens, obs, rew)
 
 
 # the names the functions above call, bound per inner stack by kernels() (never flown as such)
@@ -254,16 +287,20 @@ command = _advance = _vehicle = None
 _KERNELS: dict = {}
 
 
-def kernels(position=None, attitude=None):
+def kernels(position=None, attitude=None, sensing: bool = False):
     """(step_serial, step_parallel) compiled for an inner stack's two LawSpecs (None: no inner
     stack, the rates and moments actions), cached on disk per combination of tick functions as
-    :func:`quadmrac.sim.loop.kernels` is."""
+    :func:`quadmrac.sim.loop.kernels` is. ``sensing``: whether the vehicles have the sensors
+    and estimator of sensing/ (False: compiled without them, and must not be given a Sensing
+    that is on)."""
     fns = loop.law_functions(position, attitude)
-    fns = {"position_tick": fns["position_tick"], "attitude_tick": fns["attitude_tick"]}
-    key = (fns["position_tick"], fns["attitude_tick"])
+    fns = {"position_tick": fns["position_tick"], "attitude_tick": fns["attitude_tick"],
+           "sense": loop.sensing_functions(sensing)["sense"]}
+    key = (fns["position_tick"], fns["attitude_tick"], fns["sense"])
     if key not in _KERNELS:
         name, cache = loop.cache_name("_gym", position, attitude, fns)
-        cmd = step.bind(loop._rebind, name, fns["position_tick"], fns["attitude_tick"], cache)
+        cmd = step.bind(loop._rebind, name, fns["position_tick"], fns["attitude_tick"], cache,
+                        fns["sense"])
         adv = njit(cache=cache)(loop._rebind(_advance_py, "_advance" + name, command=cmd))
         veh = njit(cache=cache, inline="always")(loop._rebind(_vehicle_py, "_vehicle" + name,
                                                               _advance=adv))

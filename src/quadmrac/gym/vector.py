@@ -16,12 +16,17 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import reset_noise, spaces_of
+from .env import check_sensor_seed, reset_noise, spaces_of, truth_info
 from .fleet import Fleet, check_threads
 
 
 class QuadmracTrackVectorEnv(VectorEnv):
     """``num_envs`` vehicles of :class:`~quadmrac.gym.env.QuadmracTrackEnv` (same options).
+
+    With the sensors of issue 18, each vehicle has its own (seeded by a draw of its own
+    generator at each reset, or ``options["sensor_seed"]``: an int, vehicle i seeded
+    sensor_seed + i, or a list), so the vehicles equal N single envs with sensors too; the
+    observation is the estimate's, ``info`` has ``state`` and ``true_obs`` (num_envs rows).
 
     ``threads``: how many Numba threads step the vehicles (the same numbers whatever the
     count). Default 1: every parallel step waits for all its threads to be scheduled, and
@@ -71,15 +76,27 @@ class QuadmracTrackVectorEnv(VectorEnv):
             if mask.shape != (n,):
                 raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
         noise = reset_noise(options, self.fleet.init_noise)
+        s_seed = (options or {}).get("sensor_seed")
+        if s_seed is None or isinstance(s_seed, (int, np.integer)):
+            s_seeds = [None if s_seed is None else check_sensor_seed(s_seed) + i
+                       for i in range(n)]
+        else:
+            s_seeds = [check_sensor_seed(s) for s in s_seed]
+            if len(s_seeds) != n:
+                raise ValueError(f"reset options: sensor_seed: a list must have num_envs = {n} "
+                                 f"items, got {len(s_seeds)}")
         f = self.fleet
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            f.reset_vehicle(i, self._rng(i), noise)
+            f.reset_vehicle(i, self._rng(i), noise, s_seeds[i])
         self._autoreset[mask] = False
         f.run(np.zeros(n, dtype=np.bool_), self.threads)
         self._reset_done = True
-        return f.obs.copy(), {}
+        info = {}
+        if f.sensing:
+            info = {**truth_info(f), "sensor_seed": f.sensor_seeds.copy()}
+        return f.obs.copy(), info
 
     def step(self, actions):
         if not self._reset_done:
@@ -93,8 +110,10 @@ class QuadmracTrackVectorEnv(VectorEnv):
         terminated = f.status != 0
         truncated = ~terminated & (f.ks[:, 1] >= f.n_act) & ~again
         self._autoreset = terminated | truncated
-        return (f.obs.copy(), f.rew.copy(), terminated, truncated,
-                {"status": f.status.copy()})
+        info = {"status": f.status.copy()}
+        if f.sensing:
+            info.update(truth_info(f))
+        return f.obs.copy(), f.rew.copy(), terminated, truncated, info
 
     # ----- extras ----------------------------------------------------------------------
     @property

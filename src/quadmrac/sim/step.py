@@ -7,7 +7,9 @@ its own body (see "Speed" below) and shares :func:`world_flags`, the constants a
 divergence reasons:
 
 1. the command (:func:`bind` makes it for one stack's ticks): the sensors' delay line takes the
-   true state; if a law is due, :func:`measure` gives what the laws see; the position law
+   true state; the issue-18 sensors and estimator run if the runner gave a Sensing that is on
+   (``sense``: the laws see its estimate); if a law is due, :func:`measure` gives what the
+   laws see (unless the estimate is it); the position law
    ticks if due, then the attitude law, and :func:`route` hands each output to the thrust and
    moments ``u`` or the rotor speeds ``w`` by the law's declared output kind (an unknown kind
    is the status :data:`UNKNOWN_OUTPUT`, which ends the flight with that reason);
@@ -23,8 +25,9 @@ Where the helpers of issue 18 plug in (here for the gym and RotorPy, and at the 
 call in ``sim/loop.py``'s ``_fly_py``: two call sites each, not one, because of the speed
 below):
 
-- a state estimator (sensors + EKF) replaces the call of ``world_measure`` in
-  :func:`measure` (its arguments: the world, k, the true state x and the measurement xm);
+- the state estimator (sensors + EKF, :func:`quadmrac.sensing.sense.sense`) is the call of
+  ``sense`` in the command (its arguments: the Sensing, k, the true state x and the estimate
+  xm), bound by :func:`bind`; the gym kernel passes its Sensing, the RotorPy adapter none;
 - the prioritising allocation that hands the achieved U back to the laws
   (:func:`quadmrac.control.allocation.allocate_into`, issue 18 item 3) is the call in
   :func:`allocate` and the one in ``_fly_py``'s ``if due:`` block.
@@ -51,6 +54,7 @@ from ..control.allocation import allocate_into
 from ..control.law import (CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P)
 from ..model.plant import N_STATE, _rk4_step_work
+from ..sensing.sensors import I_ON
 from ..world.world import (E_FAULT, E_PAYLOAD, E_SENS, E_WIND, NONE, world_measure, world_rotors,
                            world_step)
 
@@ -86,9 +90,9 @@ def world_flags(world):
 def measure(world, sensing, k, x, xm):
     """What the laws see at step k into ``xm``: the sensors' delayed, noisy measurement, or the
     true state (the issue-12 sensors of the world). The issue-18 sensors and estimator
-    (:func:`quadmrac.sensing.sense.sense`) run only in the flight loop (sim/loop.py): the gym
-    refuses a scenario with them, the RotorPy adapter takes no scenario (RotorPy is the
-    world)."""
+    (:func:`quadmrac.sensing.sense.sense`) run in the command, before this, when it is given
+    a Sensing that is on (the gym; the RotorPy adapter takes no scenario: RotorPy is the
+    world); then this is not called unless the world's sensors are on too."""
     if sensing:
         world_measure(world, k, x, xm)
     else:
@@ -115,11 +119,16 @@ def route(kind, position, cmd, u, w):
 
 
 def _command_py(world, sensing, k, x, xm, pos_law, att_law, pos_due, att_due, ref, j, pcmd,
-                acmd, u, w):
+                acmd, u, w, sens=None):
     if sensing:
         world.buf[k % world.buf.shape[0]] = x
+    estimating = False
+    if sens is not None:  # issue 18: sensors and estimator every plant step (bind's `sense`)
+        estimating = sens.icfg[I_ON] != 0
+        if estimating:
+            sense(sens, k, x, xm)
     status = 0
-    if pos_due or att_due:
+    if (pos_due or att_due) and (sensing or not estimating):
         measure(world, sensing, k, x, xm)
     if pos_due:
         position_tick(pos_law, xm, ref[j], pcmd)
@@ -137,20 +146,33 @@ def _noop_tick(law, x, ref, out):
     pass
 
 
+@njit(cache=True)
+def _noop_sense(s, k, x, xhat):  # a runner without the sensors of sensing/: never called
+    pass
+
+
 # the names _command_py calls, bound per stack by bind() (never flown as such)
 position_tick = attitude_tick = _noop_tick
+sense = _noop_sense
 
 
-def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True):
+def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True,
+         sense=_noop_sense):
     """The command for one stack: the step's command with the stack's two compiled ticks bound
     in (``rebind``: :func:`quadmrac.sim.loop._rebind`; ``name``: the runner's cache name).
     Its arguments: the world, sensing, k, the true state x, the measurement xm (written), the
     two laws, whether each is due, the reference rows ``ref`` (2-d) and the row ``j`` the
-    position law gets, the command vectors pcmd and acmd, u and w. Its status: 0 or
-    UNKNOWN_OUTPUT."""
+    position law gets, the command vectors pcmd and acmd, u and w, and optionally the
+    flight's :class:`~quadmrac.sensing.sensors.Sensing` ``sens``: when it is on
+    (``icfg[I_ON]``), ``sense(sens, k, x, xm)`` runs at every call (every plant step) and the
+    laws get its estimate xm (the issue-12 sensors of the world, if also on, override it at a
+    law tick, as in the flight loop). ``sense``: :func:`quadmrac.sensing.sense.sense`, or the
+    no-op default for a runner whose flights have none
+    (:func:`quadmrac.sim.loop.sensing_functions`: compile the EKF only where it is flown).
+    Its status: 0 or UNKNOWN_OUTPUT."""
     return njit(cache=cache)(rebind(_command_py, "_command" + name,
                                     position_tick=position_tick,
-                                    attitude_tick=attitude_tick))
+                                    attitude_tick=attitude_tick, sense=sense))
 
 
 @njit(cache=True)
