@@ -20,9 +20,15 @@ Each figure is the median of ``--runs`` timed runs of ``--seconds`` each, after 
 (compilation or Numba cache load). The machine line gives the load average: the machine is
 shared, and the figures move with the load.
 
+With ``--sensors PRESET`` (issue 18: ``mocap``, ``rtk``, ``vio`` or ``ideal``), the single and
+the vector env (threads=1) again with the scenario's sensors and estimator (``[sensors]
+preset``, the EKF unless ideal) flown every plant step, in the same round robin: the cost of
+the sensing in the gym.
+
 Targets (issue 13): single >= 20,000 steps/s; 256 vehicles >= 200,000 env-steps/s.
 
-Run: python benchmarks/gym_speed.py [--runs 5] [--seconds 2] [--vehicles 256] [--json]
+Run: python benchmarks/gym_speed.py [--runs 5] [--seconds 2] [--vehicles 256]
+[--sensors mocap] [--json]
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ import time
 import numpy as np
 
 import _bench
+from quadmrac import load_scenario
 from quadmrac.gym import QuadmracTrackEnv, QuadmracTrackVectorEnv
 
 TARGET_SINGLE, TARGET_VECTOR = 20_000, 200_000
@@ -46,8 +53,17 @@ def _actions(n_a: int, hover0: float, rows: int, seed: int = 0) -> np.ndarray:
     return a
 
 
-def single(seconds: float) -> float:
-    env = QuadmracTrackEnv("helical")
+def scenario(sensors: str | None):
+    """``helical``, or ``helical`` with the sensors of a preset (issue 18)."""
+    if sensors is None:
+        return "helical"
+    from quadmrac.sensor_settings import parse
+
+    return load_scenario("helical").with_(sensing=parse({"preset": sensors}, None))
+
+
+def single(seconds: float, sc="helical") -> float:
+    env = QuadmracTrackEnv(sc)
     env.reset(seed=0)
     acts = _actions(4, env.hover_action()[0], 1000)
     for a in acts[:100]:  # warm-up
@@ -63,9 +79,9 @@ def single(seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def vector(seconds: float, n_env: int, threads=1) -> tuple[float, float]:
+def vector(seconds: float, n_env: int, threads=1, sc="helical") -> tuple[float, float]:
     """(env-steps/s of envs.step, env-steps/s of the time spent in the compiled kernel)."""
-    envs = QuadmracTrackVectorEnv(n_env, "helical", threads=threads)
+    envs = QuadmracTrackVectorEnv(n_env, sc, threads=threads)
     envs.reset(seed=0)
     h = envs.hover_actions()[0, 0]
     acts = [_actions(4, h, n_env, seed=s) for s in range(50)]
@@ -94,21 +110,31 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--vehicles", type=int, default=256)
+    ap.add_argument("--sensors", choices=("ideal", "mocap", "rtk", "vio"), default=None,
+                    help="also measure with this [sensors] preset (issue 18)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     m = _bench.machine()
-    s, v, k, vs, loads = [], [], [], [], []
+    s, v, k, vs, loads, ss, vv = [], [], [], [], [], [], []
+    sens = scenario(args.sensors) if args.sensors else None
     for _ in range(args.runs):  # round robin: a burst of load hits all figures alike
         s.append(single(args.seconds))
         full, kern = vector(args.seconds, args.vehicles)
         v.append(full)
         k.append(kern)
         vs.append(vector(args.seconds, args.vehicles, threads=None)[0])
+        if sens is not None:
+            ss.append(single(args.seconds, sens))
+            vv.append(vector(args.seconds, args.vehicles, sc=sens)[0])
         loads.append(os.getloadavg()[0])
     res = {"machine": m, "single": _bench.stats(s), "vector": _bench.stats(v),
            "vector_kernel": _bench.stats(k), "vector_all_threads": _bench.stats(vs),
            "vehicles": args.vehicles, "loadavg_1m_during": loads,
            "runs": {"single": s, "vector": v, "kernel": k, "vector_all_threads": vs}}
+    if sens is not None:
+        res.update(sensors=args.sensors, single_sensors=_bench.stats(ss),
+                   vector_sensors=_bench.stats(vv))
+        res["runs"].update(single_sensors=ss, vector_sensors=vv)
 
     def text(r):
         print(_bench.machine_line(r["machine"]))
@@ -126,6 +152,10 @@ def main() -> None:
         print(f"vector env, threads=None ({r['machine']['numba_threads']} threads): "
               f"{vsm['median']:,.0f} env-steps/s (min "
               f"{vsm['min']:,.0f}, max {vsm['max']:,.0f})")
+        if "sensors" in r:
+            a, b = r["single_sensors"]["median"], r["vector_sensors"]["median"]
+            print(f"with sensors '{r['sensors']}' (EKF unless ideal): single {a:,.0f} steps/s "
+                  f"({a / sm:.2f}x without), vector {b:,.0f} env-steps/s ({b / vm:.2f}x)")
 
     _bench.emit(res, args.json, text)
 
