@@ -32,7 +32,6 @@ from ..sim.prepare import sensing as _sensing
 from ..sim.prepare import sensing_bytes as _sensing_bytes
 from ..sim.prepare import world as _world
 from ..sensing.sense import build as _build_sensing
-from ..sensing.sense import off as _sensing_off
 from ..sensing.sensors import Sensing
 from ..world.scenario import Scenario, load_scenario
 from . import kernels as K
@@ -200,9 +199,11 @@ class Fleet:
         # with sensors: obs is the estimate's, tobs the truth's (the reward's; info)
         self.obs2 = np.zeros((2 if self.sensing else 1, self.n, K.N_OBS), dtype=np.float32)
         self.obs, self.tobs = self.obs2[0], self.obs2[-1]
-        # each vehicle's Sensing (stacked; off: icfg[I_ON] = 0), rebuilt at every reset
-        one = _sensing(sc, dt, sc.seed) if self.sensing else _sensing_off()
-        self.sens = Sensing(*(np.repeat(f[None], self.n, axis=0) for f in one))
+        # each vehicle's Sensing (stacked), rebuilt at every reset; without sensors a
+        # placeholder (kernels: the kernel without sensors does not read it)
+        self.sens = (Sensing(*(np.repeat(f[None], self.n, axis=0)
+                               for f in _sensing(sc, dt, sc.seed)))
+                     if self.sensing else np.zeros((self.n, 1), dtype=np.int64))
         self.sensor_seeds = np.zeros(self.n, dtype=np.uint64)
         self.rew = np.zeros(self.n)
         self.status = self.ks[:, 2]  # a view: the kernel writes it

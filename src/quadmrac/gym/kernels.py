@@ -30,8 +30,8 @@ taken, the last step's status]; ``now`` (N, n_p + 6) the world's parameters, for
 step; ``buf`` (N, delay + 1, 13) the sensors' delay lines. ``cfg`` / ``icfg`` (the C_* / I_*
 indices) and the world's other arrays are shared. ``sens``: a
 :class:`~quadmrac.sensing.sensors.Sensing` whose arrays are stacked (N, ...), each vehicle's
-own (rebuilt and seeded at its reset, in Python; off for every vehicle, ``icfg[I_ON] = 0``,
-without issue-18 sensors). ``obs`` (1, N, 22) float32, the observations; with issue-18 sensors
+own (rebuilt and seeded at its reset, in Python); without issue-18 sensors, a placeholder
+array (the kernel compiled without sensors never reads it). ``obs`` (1, N, 22) float32, the observations; with issue-18 sensors
 (2, N, 22): the estimate's, then the truth's. ``rew`` (N,) the rewards. (Not a tuple of these:
 in a parallel loop, an item written into an array taken from a tuple argument is lost, Numba
 0.68; writes through a view of it are kept, as the Sensing's are.) With the issue-12 [sensors], the noise of every vehicle
@@ -99,7 +99,9 @@ def _rate_tick(c, p, x, a, u):
 def _advance_py(ic, c, p_nom, ref_pos, ref_env, wo, se, pl, al, x, m, work, kk, a):
     """One env step of one vehicle (``ic[I_EVERY]`` plant steps); the divergence status."""
     mode = ic[I_MODE]
-    estimating = se.icfg[I_ON] != 0  # issue-18 sensors: laws and rate loop see the estimate
+    estimating = False  # issue-18 sensors: laws and rate loop see the estimate
+    if se is not None:  # (None: a kernel without sensors; the branch is pruned)
+        estimating = se.icfg[I_ON] != 0
     pos_every, att_every = ic[I_POS_EVERY], ic[I_ATT_EVERY]
     has_att = ic[I_HAS_ATT] != 0
     static, faulty, sensing = ic[I_STATIC] != 0, ic[I_FAULTY] != 0, ic[I_SENSING] != 0
@@ -224,11 +226,10 @@ def _vehicle_py(i, icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w
     n_act = icfg[I_N_ACT]
     n_a = icfg[I_N_A]
     a = actions[i]
-    estimating = sens.icfg[i, I_ON] != 0
+    estimating = sensing_on(sens, i)
     xm = mem[i, M_XM:M_XM + N_STATE]
     if active[i]:
-        se = Sensing(sens.cfg[i], sens.icfg[i], sens.state[i], sens.rng[i], sens.pend[i],
-                     sens.est[i], sens.ring_x[i], sens.ring_P[i], sens.ring_u[i])
+        se = vehicle_sensing(sens, i)
         wo = World(w_p0, w_sched, w_table, w_now[i], w_wind, w_env, w_buf[i],
                    icfg[I_SEED:I_SEED + 1])
         pl = Law(icfg[I_POS_ID], icfg[I_POS_OUT], pos_cfg[i], pos_icfg[i], pos_state[i],
@@ -281,8 +282,31 @@ def _parallel_py(icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_n
                  att_state, att_work, xs, mem, work, ks, actions, active, sens, obs, rew)
 
 
+@njit(cache=True)
+def _vehicle_sensing(sens, i):
+    """Vehicle i's Sensing: views of row i of the stacked arrays (writes through them stay)."""
+    return Sensing(sens.cfg[i], sens.icfg[i], sens.state[i], sens.rng[i], sens.pend[i],
+                   sens.est[i], sens.ring_x[i], sens.ring_P[i], sens.ring_u[i])
+
+
+@njit(cache=True)
+def _sensing_on(sens, i):
+    return sens.icfg[i, I_ON] != 0
+
+
+@njit(cache=True)
+def _no_sensing(sens, i):
+    return None
+
+
+@njit(cache=True)
+def _sensing_off(sens, i):
+    return False
+
+
 # the names the functions above call, bound per inner stack by kernels() (never flown as such)
 command = _advance = _vehicle = None
+vehicle_sensing, sensing_on = _no_sensing, _sensing_off
 
 _KERNELS: dict = {}
 
@@ -302,8 +326,13 @@ def kernels(position=None, attitude=None, sensing: bool = False):
         cmd = step.bind(loop._rebind, name, fns["position_tick"], fns["attitude_tick"], cache,
                         fns["sense"])
         adv = njit(cache=cache)(loop._rebind(_advance_py, "_advance" + name, command=cmd))
-        veh = njit(cache=cache, inline="always")(loop._rebind(_vehicle_py, "_vehicle" + name,
-                                                              _advance=adv))
+        # a kernel without sensors takes a placeholder array for ``sens`` and gives _advance
+        # and the command None: a NamedTuple argument costs about 2.5 us of Numba's typing per
+        # call, a tenth of a single env's step
+        on = (_vehicle_sensing, _sensing_on) if sensing else (_no_sensing, _sensing_off)
+        veh = njit(cache=cache, inline="always")(loop._rebind(
+            _vehicle_py, "_vehicle" + name, _advance=adv, vehicle_sensing=on[0],
+            sensing_on=on[1]))
         serial = njit(cache=cache)(loop._rebind(_serial_py, "_serial" + name, _vehicle=veh))
         par = njit(cache=cache, parallel=True)(loop._rebind(_parallel_py, "_parallel" + name,
                                                             _vehicle=veh))
