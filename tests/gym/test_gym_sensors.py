@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
 gym = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from quadmrac import load_scenario, simulate  # noqa: E402
 from quadmrac.gym import QuadmracTrackEnv, QuadmracTrackVectorEnv  # noqa: E402
@@ -83,6 +87,10 @@ def test_the_reset_seed_sets_the_noise(tmp_path):
     assert not np.array_equal(d, a)
     with pytest.raises(ValueError, match="sensor_seed must be an integer"):
         env.reset(options={"sensor_seed": -1})
+    with warnings.catch_warnings(record=True) as caught:  # Gymnasium's checker: no complaint
+        warnings.simplefilter("always")
+        check_env(env, skip_render_check=True)
+    assert [str(w.message) for w in caught if "gymnasium" in str(w.filename)] == []
 
 
 def test_ideal_sensors_fly_the_truth_and_observe_the_last_plant_step(tmp_path):
