@@ -99,10 +99,15 @@ def _step(stack, amplitude):
     return step_metrics(log, float(amplitude))
 
 
-@pytest.mark.parametrize("stack", ["lqr", "mrac"])
-def test_tuned_half_metre_step_settles_without_a_limit_cycle(stack):
-    m = _step(stack, "0.5")
+@pytest.mark.parametrize("amplitude", ["0.5", "1"])
+@pytest.mark.parametrize("stack", ["lqr", "mrac", "nnmrac-offline", "nnmrac-online",
+                                   "nnmrac-lyap"])
+def test_tuned_raw_steps_settle_without_a_limit_cycle(stack, amplitude):
+    """The reference prefilter (control/prefilter.py) turns the raw step into a move at
+    <= 1 m/s and <= 2 m/s^2: measured (benchmarks/saturation_steps.py) no overshoot
+    (<= 0.03 % below the goal), 0.005-0.03 cm settled, no rotor at a limit."""
+    m = _step(stack, amplitude)
     assert not m["diverged"]
-    assert m["overshoot_pct"] <= 10.0
+    assert m["overshoot_pct"] <= 1.0
     assert m["limit_after_2s"] == 0.0  # no rotor at a limit from 2 s after the step
     assert m["settled_cm"] < 0.1 and m["p2p_last4s_cm"] < 0.1

@@ -1,12 +1,6 @@
-"""Saturation handling of the tuned MRAC-family laws (issue 18): the position-error limit and
-pseudo-control hedging of the reference models (Johnson and Calise; docs/paper-map.md, "A known
-limit").
-
-**Command limit.** :func:`command_scale` shortens the position error p_d - x to the cfg's
-``C_EMAX`` (control/levels.py; 0: none) when it is longer, and :func:`desired_position` moves
-p_d toward x by that factor: a raw step or a start off the path then asks for what a bounded
-error asks for, not for a tilt the attitude loop needs a second to reach. The tuned lqr,
-mrac, nnmrac and nnmrac-lyap position laws use it.
+"""Saturation handling of the tuned MRAC-family laws (issue 18): pseudo-control hedging of
+the reference models (Johnson and Calise; docs/paper-map.md, "A known limit"). Jumps of the
+path are the reference prefilter's (control/prefilter.py): the laws act on all of the error.
 
 **Hedging.** The MRAC position law's cfg ends with [flag, k_h x 3] at ``C_HEDGE``, the
 attitude law's at ``C_ATT_HEDGE`` (after the nominal parameters); k_h = beta / wn^2 per axis
@@ -21,7 +15,6 @@ hedge.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
@@ -29,8 +22,8 @@ from numba import njit
 from ..model.params import P_G, P_JXX, P_M
 from ..model.plant import ground_effect_factor
 from . import tuned
-from .law import CMD_LIMITED, CMD_QD, CMD_U1, CMD_UACH, CMD_WIDTH, REF_P
-from .levels import C_ATT_HEDGE, C_BD, C_EMAX, C_HEDGE, C_SHAPE, N_AX_CFG, N_CFG, N_STATE
+from .law import CMD_LIMITED, CMD_QD, CMD_U1, CMD_UACH, CMD_WIDTH
+from .levels import C_ATT_HEDGE, C_BD, C_HEDGE, C_SHAPE, N_AX_CFG, N_CFG, N_STATE
 from .levels import S_HEDGE, S_XM
 
 #: the tuned MRAC laws hedge their reference models; False builds them without (for
@@ -39,7 +32,6 @@ HEDGING = True
 HEDGE_POSITION_MODE = 1  # 1: the force along the commanded q_d; 2: along the measured attitude
 HEDGE_TOL = 1e-6  # [N]: a conversion that changed the force demand by more is limited
 FREEZE = False  # hedged laws also skip adaptation on a limited tick (compile-time switch)
-FREEZE_COMMAND = True  # ... and while the command limit (C_EMAX) acts
 
 
 def hedge_cfg(params, level: str, on: bool) -> np.ndarray:
@@ -56,28 +48,6 @@ def hedge_cfg(params, level: str, on: bool) -> np.ndarray:
         beta = [0.5 / j for j in (params.Jxx, params.Jyy, params.Jzz)]
         flag = 1.0
     return np.array([flag, *(b / wn ** 2 for b in beta)])
-
-
-@njit(cache=True)
-def command_scale(cfg, x, ref):
-    """1, or the factor that shortens the position error p_d - x to ``cfg[C_EMAX]`` when it
-    is longer (0: no limit)."""
-    emax = cfg[C_EMAX]
-    if not (emax > 0.0):
-        return 1.0
-    e2 = 0.0
-    for i in range(3):
-        e2 += (ref[REF_P + i] - x[i]) ** 2
-    if e2 <= emax * emax:
-        return 1.0
-    return emax / math.sqrt(e2)
-
-
-@njit(cache=True, inline="always")
-def desired_position(ref, x, i, scale):
-    """p_d on axis i, moved toward x by :func:`command_scale`'s factor (p_d itself at 1)."""
-    pd = ref[REF_P + i]
-    return pd if scale == 1.0 else x[i] + scale * (pd - x[i])
 
 
 @njit(cache=True)

@@ -118,13 +118,14 @@ N_AX_CFG = 3 * N_CFG
 N_AX_STATE = 3 * N_STATE
 # position laws: after the nominal parameters (N_PARAMS), the command shaping
 # [c_v, c_a, c_j], tan(max tilt), the thrust budget f_max (control/tuned.py,
-# conversion.convert_thrust_first) and the position-error limit; the paper's laws have no
-# shaping, the 35 deg limit, no budget and no limit (0)
+# conversion.convert_thrust_first) and the reference prefilter's block (control/prefilter.py);
+# the paper's laws have no shaping, the 35 deg limit, no budget and no prefilter (zeros)
 C_SHAPE = N_AX_CFG + N_PARAMS
 C_TAN_TILT = C_SHAPE + 3
 C_FMAX = C_TAN_TILT + 1
-C_EMAX = C_FMAX + 1  # the position error the law acts on at most [m] (0: no limit)
-N_POS_CFG = C_EMAX + 1
+C_PF = C_FMAX + 1  # [v_max, a_max, k, k_v, Phi (4), start flag] (v_max 0: no prefilter)
+N_PF_CFG = 9
+N_POS_CFG = C_PF + N_PF_CFG
 # the tuned MRAC laws' pseudo-control hedging (control/hedging.py): the position law's cfg ends
 # with [flag, k_h x 3] at C_HEDGE, the attitude law's at C_ATT_HEDGE (after the nominal
 # parameters); their state after the axes and the log outputs holds the last demand

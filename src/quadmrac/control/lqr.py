@@ -16,9 +16,9 @@ import numpy as np
 from numba import njit
 
 from ..model.params import P_CDX, P_M
-from . import hedging, levels, mrac
+from . import levels, mrac, prefilter
 from .conversion import body_moments, convert_thrust_first
-from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED, REF_A, REF_J, REF_V, REF_YAW,
+from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED, REF_A, REF_J, REF_P, REF_V, REF_YAW,
                   Law, LawSpec, make_law)
 
 
@@ -34,17 +34,18 @@ _C_FF = levels.N_POS_CFG  # 1: feedforward m a_d + Cd v_d (tuned), 0: none (the 
 def position_tick(law, x, ref, out):
     """u = ff (m a_d + Cd v_d) + k1 (p_d - p) + k2 (v_d - v) per axis, then the conversion
     block with the cfg's tilt limit; the reference model runs on the (shaped, for the tuned
-    cfg) command for the log. The paper's cfg: ff = 0, no shaping, 35 deg."""
+    cfg) command for the log. The tuned cfg acts on the prefiltered reference
+    (control/prefilter.py). The paper's cfg: ff = 0, no shaping, 35 deg, no prefilter."""
     cfg, st, uv = law.cfg, law.state, law.work
     p = cfg[mrac.N_AX_CFG:mrac.C_SHAPE]
     s = mrac.C_SHAPE
     c_v, c_a, c_j, ff = cfg[s], cfg[s + 1], cfg[s + 2], cfg[_C_FF]
-    scale = hedging.command_scale(cfg, x, ref)
+    ref = prefilter.reference(law, x, ref)
     for i in range(3):
         c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
         si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
         st[mrac.N_AX_STATE + i] = si[mrac.S_XM]
-        pd, vd, ad = hedging.desired_position(ref, x, i, scale), ref[REF_V + i], ref[REF_A + i]
+        pd, vd, ad = ref[REF_P + i], ref[REF_V + i], ref[REF_A + i]
         uv[i] = (ff * (p[P_M] * ad + p[P_CDX + i] * vd) + c[mrac.C_KX] * (pd - x[i])
                  + c[mrac.C_KX + 1] * (vd - x[3 + i]))
         mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2],
@@ -100,7 +101,8 @@ def build_position_tuned(params, dt, x0, networks=None) -> Law:
 
     x0 = np.asarray(x0, dtype=float)
     return make_law(POSITION.id, OUT_ATTITUDE, np.r_[tuned.level_cfg(params, dt, "position"), 1.0],
-                    mrac.level_state(mrac.axis_initial_state, x0[:3]), work_size=3)
+                    np.r_[mrac.level_state(mrac.axis_initial_state, x0[:3]),
+                          prefilter.state_block()], work_size=3 + prefilter.N_PF_WORK)
 
 
 def build_attitude_tuned(params, dt, x0, networks=None) -> Law:

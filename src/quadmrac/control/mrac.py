@@ -35,16 +35,17 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from . import hedging, robust
+from . import hedging, prefilter, robust
 from .conversion import TAN_MAX_TILT, body_moments, convert_thrust_first
-from .hedging import (FREEZE_COMMAND, attitude_hedged, command_scale, desired_position,
-                      hedge_attitude, hedge_cfg, hedge_position, position_hedged, remember)
+from .hedging import (attitude_hedged, hedge_attitude, hedge_cfg, hedge_position,
+                      position_hedged, remember)
 from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
-                  REF_A, REF_J, REF_V, REF_YAW, Law, LawSpec, axis_names, make_law)
-from .levels import (ADAPTIVE_NAMES, C_AD, C_ATT_HEDGE, C_BD, C_EMAX, C_FMAX, C_GR, C_GT, C_H,
+                  REF_A, REF_J, REF_P, REF_V, REF_YAW, Law, LawSpec, axis_names, make_law)
+from .levels import (ADAPTIVE_NAMES, C_AD, C_ATT_HEDGE, C_BD, C_FMAX, C_GR, C_GT, C_H,
                      C_HEDGE, C_KRMAX, C_KRMIN, C_KX, C_PB, C_RBOX, C_RCODE, C_RE0, C_REPS,
                      C_RSIG, C_SHAPE, C_TAN_TILT, C_THB, N_ADAPTIVE, N_AX_CFG, N_AX_STATE,
-                     N_CFG, N_STATE, S_KR, S_TH, S_XM, MracGains,
+                     N_CFG, N_PF_CFG, N_STATE, S_KR, S_TH, S_XM, MracGains,
+                     C_PF,
                      attitude_gain, axis_config, position_gain, write_robust)
 
 # Chosen on tuning flights (a 1 m step and a 2 m circle at 0.6 rad/s; not the paper's test
@@ -178,11 +179,12 @@ def _level_configs(params, h: float, level: str) -> np.ndarray:
 
 def level_cfg(params, h: float, level: str) -> np.ndarray:
     """cfg of a paper position or attitude law: three axis configurations, the nominal
-    parameters and (position) [0, 0, 0, tan(35 deg), 0]: no command shaping, the paper's tilt,
-    no thrust budget."""
+    parameters and (position) [0, 0, 0, tan(35 deg), 0] and zeros: no command shaping, the
+    paper's tilt, no thrust budget, no prefilter."""
     parts = [_level_configs(params, float(h), level), params.to_array()]
     if level == "position":
-        parts.append([0.0, 0.0, 0.0, TAN_MAX_TILT, 0.0, 0.0])
+        parts.append([0.0, 0.0, 0.0, TAN_MAX_TILT, 0.0])
+        parts.append(np.zeros(N_PF_CFG))
     return np.concatenate(parts)
 
 
@@ -240,14 +242,12 @@ def position_tick(law, x, ref, out):
     reference model's output is the path (tuned.shaping) and allows 60 deg."""
     cfg, st, uv = law.cfg, law.state, law.work
     c_v, c_a, c_j = cfg[C_SHAPE], cfg[C_SHAPE + 1], cfg[C_SHAPE + 2]
+    ref = prefilter.reference(law, x, ref)
     adapt_on = hedge_position(cfg, st, x, out)
-    scale = command_scale(cfg, x, ref)
-    if FREEZE_COMMAND and scale < 1.0 and position_hedged(cfg):
-        adapt_on = False  # the command limit is a limit too: its error is not to adapt on
     for i in range(3):
         si = st[N_STATE * i:N_STATE * (i + 1)]
         st[N_AX_STATE + i] = si[S_XM]
-        r = (desired_position(ref, x, i, scale) + c_v * ref[REF_V + i] + c_a * ref[REF_A + i]
+        r = (ref[REF_P + i] + c_v * ref[REF_V + i] + c_a * ref[REF_A + i]
              + c_j * ref[REF_J + i])
         ci = cfg[N_CFG * i:N_CFG * (i + 1)]
         if plain(ci):
@@ -318,8 +318,9 @@ def build_position_tuned(params, dt, x0, networks=None) -> Law:
     cfg = np.concatenate([tuned.level_cfg(params, dt, "position"),
                           hedge_cfg(params, "position", hedging.HEDGING)])
     return set_robust(make_law(POSITION.id, OUT_ATTITUDE, cfg,
-                               np.r_[level_state(axis_initial_state, x0[:3]), np.zeros(3)],
-                               work_size=3),
+                               np.r_[level_state(axis_initial_state, x0[:3]), np.zeros(3),
+                                     prefilter.state_block()],
+                               work_size=3 + prefilter.N_PF_WORK),
                       robust.default("tuned", "position"))
 
 
@@ -348,13 +349,13 @@ ATTITUDE_TUNED = LawSpec(
 # ----- the tuned laws as they were before issue 18 (the shipped tuned networks' teacher) ----
 def pre_saturation(law: Law) -> Law:
     """A tuned MRAC law without issue 18's saturation handling: no hedging, no thrust budget,
-    no position-error limit (position), eq. 18 (attitude). The shipped tuned networks were
+    no reference prefilter (position), eq. 18 (attitude). The shipped tuned networks were
     trained on flights of these laws (learning/training.py flies them), so that training keeps
     reproducing them; retraining on the hedged laws is a separate step."""
     cfg = law.cfg.copy()
     if law.output == OUT_ATTITUDE:
         cfg[C_FMAX] = 0.0
-        cfg[C_EMAX] = 0.0
+        cfg[C_PF] = 0.0
         cfg[C_HEDGE] = 0.0
         return law._replace(cfg=cfg)
     cfg[C_ATT_HEDGE] = 0.0

@@ -47,7 +47,7 @@ from numba import njit
 
 from .networks import (ffnn_forward_one, ffnn_online_update_one, flat_ranges,
                                  flat_weights)
-from . import hedging, levels, mrac, robust
+from . import levels, mrac, prefilter, robust
 from .conversion import convert, convert_thrust_first
 from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_WD, CMD_WIDTH, OUT_ATTITUDE, REF_A, REF_J, REF_P, REF_V, REF_YAW, Law, LawSpec,
                   axis_names, make_law)
@@ -330,11 +330,11 @@ def position_tick_tuned(law, x, ref, out):
     axes = st[:3 * N_STATE].reshape((3, N_STATE))
     pc = mrac.N_AX_CFG
     c_v, c_a, c_j, tan_tilt = cfg[pc + 21], cfg[pc + 22], cfg[pc + 23], cfg[pc + 24]
-    scale = hedging.command_scale(cfg, x, ref)
+    ref = prefilter.reference(law, x, ref)
     for i in range(3):
         st[_S_REF + i] = axes[i, mrac.S_XM]
-        rr[i] = (hedging.desired_position(ref, x, i, scale) + c_v * ref[REF_V + i]
-                 + c_a * ref[REF_A + i] + c_j * ref[REF_J + i])
+        rr[i] = (ref[REF_P + i] + c_v * ref[REF_V + i] + c_a * ref[REF_A + i]
+                 + c_j * ref[REF_J + i])
     # the teacher: the tuned MRAC laws (their parameters after this tick's update); neither
     # it nor the network learns from a tick whose last command the allocation limited
     held = HOLD_TEACHER and out.shape[0] >= CMD_WIDTH and out[CMD_LIMITED] != 0.0
@@ -401,8 +401,11 @@ def _build_tuned(params, dt, x0, networks, mode: int) -> Law:
     x0 = np.asarray(x0, dtype=float)
     axes = np.concatenate([np.concatenate([mrac.axis_initial_state((v, 0.0)), np.zeros(3)])
                            for v in x0[:3]])  # the teacher starts at the nominal values, 0
-    return _net_law(OFFLINE_TUNED.id, tuned.level_cfg(params, dt, "position"), mode,
-                    np.concatenate([axes, x0[:3]]), networks, 6, "tuned")
+    law = _net_law(OFFLINE_TUNED.id, tuned.level_cfg(params, dt, "position"), mode,
+                   np.concatenate([axes, x0[:3]]), networks, 6, "tuned")
+    # the prefilter's state and work after everything else (control/prefilter.py)
+    return law._replace(state=np.r_[law.state, prefilter.state_block()],
+                        work=np.zeros(law.work.size + prefilter.N_PF_WORK))
 
 
 def build_offline_tuned(params, dt, x0, networks=None) -> Law:

@@ -49,7 +49,7 @@ import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_lyapunov
 
-from . import hedging, levels, mrac
+from . import levels, mrac, prefilter
 from ..model.params import P_G, P_M
 from .conversion import MIN_THRUST_FRACTION, convert_thrust_first
 from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_WD, CMD_WIDTH, OUT_ATTITUDE, REF_A, REF_J, REF_P, REF_V, REF_YAW,
@@ -229,12 +229,14 @@ S_W = S_REF + 3
 
 
 def sizes(n_in: int, n_h: int) -> dict:
-    """Offsets of the state's and work's parts for a network n_in -> n_h -> 3."""
+    """Offsets of the state's and work's parts for a network n_in -> n_h -> 3 (the reference
+    prefilter's state and work last, control/prefilter.py)."""
     n_w, n_v = (n_h + 1) * 3, n_in * n_h
     s_v = S_W + n_w
     s_u = s_v + n_v
-    return {"n_w": n_w, "n_v": n_v, "s_v": s_v, "s_u": s_u, "n_state": s_u + 3,
-            "n_work": n_in + n_h + (n_h + 1) + n_h + 3 + 3 + 3 + n_w + n_v}
+    return {"n_w": n_w, "n_v": n_v, "s_v": s_v, "s_u": s_u,
+            "n_state": s_u + 3 + prefilter.N_PF_STATE,
+            "n_work": n_in + n_h + (n_h + 1) + n_h + 3 + 3 + 3 + n_w + n_v + prefilter.N_PF_WORK}
 
 
 @njit(cache=True)
@@ -267,17 +269,17 @@ def tick(law, x, ref, out):
     c_v, c_a, c_j = cfg[sh], cfg[sh + 1], cfg[sh + 2]
     pb0, pb1 = cfg[C_PB], cfg[C_PB + 1]
     se, sv = cfg[C_SCALE], cfg[C_SCALE + 1]
+    ref = prefilter.reference(law, x, ref)
     xbar[0] = 1.0
     for i in range(3):  # each input held in [-1, 1]: see docs/nnmrac-lyap.md, "Inputs"
         xbar[1 + i] = min(max((x[i] - ref[REF_P + i]) / se, -1.0), 1.0)
         xbar[4 + i] = min(max(x[3 + i] / sv, -1.0), 1.0)
     forward(W, V, xbar, z, sig, dsig, nu)
-    scale = hedging.command_scale(cfg, x, ref)
     for i in range(3):
         c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
         xm = st[mrac.N_STATE * i + mrac.S_XM:mrac.N_STATE * i + mrac.S_XM + 2]
         st[S_REF + i] = xm[0]
-        rr = (hedging.desired_position(ref, x, i, scale) + c_v * ref[REF_V + i]
+        rr = (ref[REF_P + i] + c_v * ref[REF_V + i]
               + c_a * ref[REF_A + i] + c_j * ref[REF_J + i])
         r[i] = pb0 * (x[i] - xm[0]) + pb1 * (x[3 + i] - xm[1])
         uv[i] = c[mrac.C_KX] * (rr - x[i]) - c[mrac.C_KX + 1] * x[3 + i] - nu[i]
@@ -351,7 +353,7 @@ def build(params, dt, x0, networks=None, gains: LyapGains = GAINS) -> Law:
     n_h = gains.n_hidden
     sz = sizes(N_IN, n_h)
     state = np.concatenate([mrac.level_state(mrac.axis_initial_state, x0[:3]),
-                            np.zeros(sz["n_w"]), v0, np.zeros(3)])
+                            np.zeros(sz["n_w"]), v0, np.zeros(3), prefilter.state_block()])
     return make_law(LAW_ID, OUT_ATTITUDE, cfg, state, work_size=sz["n_work"], icfg=(N_IN, n_h))
 
 

@@ -32,14 +32,21 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import levels
+from . import levels, prefilter
 from .reference import ReferenceModel
 
 POSITION_MODEL = ReferenceModel(wn=6.0, zeta=0.9)
 ATTITUDE_MODEL = ReferenceModel(wn=40.0, zeta=0.9)
 THRUST_FRACTION = 0.8
 MAX_TILT_DEG = 60.0
-POSITION_ERROR_LIMIT = 0.2  # [m]: the position error the position laws act on at most
+# the position reference's prefilter (control/prefilter.py): the offset from the path that a
+# jump of the path leaves dies out at <= PREFILTER_V_MAX [m/s] and <= PREFILTER_A_MAX [m/s^2]
+# relative to the path; PREFILTER_GAIN k [1/s] (linear region critically damped at 2 k rad/s;
+# k <= e a_max / (2 v_max) keeps a step from overshooting); v_max 0: no prefilter
+PREFILTER_V_MAX = 1.0
+PREFILTER_A_MAX = 2.0
+PREFILTER_GAIN = 2.0
+PREFILTER_FROM_VEHICLE = False  # start at the vehicle's state (True) or at the path's
 
 # adaptation rates and projection bounds (units of levels.MracGains)
 POSITION_GAINS = levels.MracGains(20.0, (20.0, 200.0), (-1.0, 20.0), (3.0, 3.0))
@@ -106,9 +113,10 @@ def shaping(h: float) -> tuple[float, float, float]:
 def level_cfg(params, h: float, level: str) -> np.ndarray:
     """cfg of a tuned law: three axis configurations, the nominal parameters, and (position)
     [c_v, c_a, c_j, tan(max tilt), thrust budget] for the shaped command, the tilt limit and
-    thrust first."""
+    thrust first, then the reference prefilter's block (levels.C_PF)."""
     base = [_level(params, float(h), level), params.to_array()]
     if level == "position":
-        base.append([*shaping(float(h)), math.tan(max_tilt_rad(params)), thrust_budget(params),
-                     POSITION_ERROR_LIMIT])
+        base.append([*shaping(float(h)), math.tan(max_tilt_rad(params)), thrust_budget(params)])
+        base.append(prefilter.cfg_block(float(h), PREFILTER_V_MAX, PREFILTER_A_MAX,
+                                        PREFILTER_GAIN, PREFILTER_FROM_VEHICLE))
     return np.concatenate(base)
