@@ -111,3 +111,22 @@ def test_tuned_raw_steps_settle_without_a_limit_cycle(stack, amplitude):
     assert m["overshoot_pct"] <= 1.0
     assert m["limit_after_2s"] == 0.0  # no rotor at a limit from 2 s after the step
     assert m["settled_cm"] < 0.1 and m["p2p_last4s_cm"] < 0.1
+
+
+# main-matched's settled RMSE [cm], tuned profile: with the prefilter (measured 2026-12-19,
+# benchmarks/saturation_steps.py's flights) and with the 0.2 m position-error limit it
+# replaces (69.8 / 12.8 / 67.5 / 79.2 / 14.6: the drag grows the error past 0.2 m)
+MAIN_MATCHED_CM = {"lqr": 19.32, "mrac": 11.92, "nnmrac-offline": 12.07, "nnmrac-online": 12.23,
+                   "nnmrac-lyap": 12.67}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stack", sorted(MAIN_MATCHED_CM))
+def test_the_prefilter_leaves_a_slowly_growing_error_to_the_laws(stack):
+    """main-matched (drag to 13 Cd0 over 124 s): the prefilter sees only the path, so the laws
+    act on all of the error (the 0.2 m limit cost lqr 19 -> 70 cm, the NN stacks 12 -> 68-79)."""
+    from quadmrac.analysis.metrics import flight_metrics
+
+    m = flight_metrics(simulate(load_scenario("main-matched"), stack, profile="tuned"))
+    assert not m["diverged"]
+    assert 100 * m["rmse_position_settled_m"] == pytest.approx(MAIN_MATCHED_CM[stack], rel=0.02)
