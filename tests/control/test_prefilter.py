@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from quadmrac.control import mrac, prefilter, tuned
-from quadmrac.control.law import REF_A, REF_P, REF_V, REF_WIDTH
+from quadmrac.control.law import REF_A, REF_J, REF_P, REF_V, REF_WIDTH
 from quadmrac.control.levels import C_PF
 from quadmrac.model.params import QuadrotorParams
 from quadmrac.world.trajectories import Helical
@@ -50,7 +50,7 @@ def test_a_smooth_path_passes_unchanged():
     t = np.arange(0.0, 20.0, H)
     s = Helical().sample(t)
     refs = _rows(s.pos, s.vel, s.acc)
-    refs[:, 9:12] = s.jerk
+    refs[:, REF_J:REF_J + 3] = s.jerk
     f = _run(refs)
     # all the filter sees is the path's Taylor residual over a tick: in the velocity snap h^3 / 6
     # per tick (the helix' snap is 1 m/s^4), a force of snap h^2 / 6 that holds the offset at
