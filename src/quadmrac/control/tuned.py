@@ -23,6 +23,11 @@ derivations (docs/paper-map.md, "The tuned profile"):
 5. **Adaptation sized to the scenarios.** Bounds: the matched case doubles J (k_r up to
    +1.5 k1 on attitude) and grows Cd to 13 Cd0 over the 124 s survey (theta_sdot down to
    -12 Cd0 = -2.4 N s/m); the unmatched cases add 1 N per axis (theta_1 up to 3 N with margin).
+6. **Reference prefilter** (issue 18; control/prefilter.py): the position laws act on the path
+   with its jumps followed at <= ``PREFILTER_V_MAX`` and <= ``PREFILTER_A_MAX`` relative to it
+   (a raw step otherwise asks for a 60 deg tilt and 5x the moments the rotors make); a smooth
+   path passes unchanged and the tracking error is never limited. 2 m/s^2 by measurement:
+   3 m/s^2 still saturates the tuned RNN-STR attitude on a 0.5 m step (docs/paper-map.md).
 """
 
 from __future__ import annotations
