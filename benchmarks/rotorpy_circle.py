@@ -34,13 +34,13 @@ CENTER, RADIUS = [-1.0, 0.0, 0.0], [1.0, 1.0, 0.0]
 
 # ----- ablation: the tuned mrac with issue 18's saturation handling piece by piece ---------------
 
-PIECES = ("allocation", "thrust_budget", "error_limit", "hedging")
+PIECES = ("allocation", "thrust_budget", "prefilter", "hedging")
 
 
 def mrac_variant(pieces):
     """The tuned mrac stack with only ``pieces`` of issue 18's saturation handling (PIECES:
-    the prioritising allocation, the conversion's thrust budget, the 0.2 m position-error
-    limit, the hedging of both reference models); none: ``mrac.POSITION_TUNED_PRE`` /
+    the prioritising allocation, the conversion's thrust budget, the rate- and
+    acceleration-limited prefilter of the position reference (control/prefilter.py), the hedging of both reference models); none: ``mrac.POSITION_TUNED_PRE`` /
     ``ATTITUDE_TUNED_PRE``, the tuned laws as they were before (the issue's figures)."""
     import dataclasses
 
@@ -53,7 +53,7 @@ def mrac_variant(pieces):
     def position(*a, **k):
         law = mrac.POSITION_TUNED.build(*a, **k)
         cfg = law.cfg.copy()
-        for name, at in (("thrust_budget", levels.C_FMAX), ("error_limit", levels.C_EMAX),
+        for name, at in (("thrust_budget", levels.C_FMAX), ("prefilter", levels.C_PF),
                          ("hedging", levels.C_HEDGE)):
             if name not in pieces:
                 cfg[at] = 0.0
