@@ -22,8 +22,16 @@ beside it: this process (all its threads) plus its reaped children (the local wo
 (target < 15 %); the 10,000-flight estimate is start_s + 10,000 x (fly_s - start_s) / N
 (target < 10 min).
 
+Start-up (issue 17 item 4: under 3 s once compiled): ``--startup N`` runs, N times each,
+``quadmrac campaign`` on a 2-flight, 0.5 s campaign (lqr) and ``quadmrac bench`` on a 1-flight
+suite, each as a new process with ``--workers`` local workers, after one uncounted run (the
+loops compiled, Numba's cache warm), and reports the median time from the command to its first
+flight flown (the first part file in ``flights.parquet/``, polled every 10 ms) and to its end.
+``--src DIR`` times another tree's commands (``PYTHONPATH=DIR``: a before/after on the same
+machine load).
+
 Run: python benchmarks/campaign_speed.py [--flights 1000] [--workers 2] [--batch-size 32]
-[--rounds 3] [--json]
+[--rounds 3] [--json]; python benchmarks/campaign_speed.py --startup 7 [--src DIR]
 """
 
 from __future__ import annotations
@@ -31,12 +39,15 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import _bench
 from quadmrac.campaign import run as crun
+from quadmrac.campaign.engine import compile_loop
 from quadmrac.campaign.spec import all_flights, apply_values, load_spec
 from quadmrac.sim.simulate import simulate_batch
 
@@ -51,6 +62,27 @@ profile = "tuned"
 "plant.m" = [0.42, 0.52]
 "uncertainty.inertia_factor" = [1.0, 1.5]
 """
+TINY_SPEC = """name = "startup"
+scenario = "helical"
+controllers = ["lqr"]
+flights = 2
+duration = 0.5
+profile = "tuned"
+[vary]
+"plant.m" = [0.42, 0.52]
+"""
+TINY_SUITE = """name = "startup"
+profile = "tuned"
+stacks = ["lqr"]
+trajectories = ["helical"]
+seeds = 1
+[durations]
+helical = 0.5
+[conditions.ideal]
+description = "calm"
+metrics = {settle_s = 0.1}
+"""
+TARGET_STARTUP_S = 3.0
 TARGET_OVERHEAD = 0.15
 TARGET_10K_S = 600.0
 
@@ -91,6 +123,59 @@ def campaign(tmp: Path, name: str, flights: int, workers: int, batch: int):
     return res, mark[0] - c0
 
 
+def first_flight(cmd: list[str], out: Path, env: dict) -> tuple[float, float]:
+    """(seconds to the first part file in ``out/flights.parquet/``, seconds to the end) of the
+    command ``cmd``, run as a new process."""
+    parts = out / "flights.parquet"
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    first = None
+    while proc.poll() is None:
+        if first is None and parts.is_dir() and any(parts.glob("part-*.parquet")):
+            first = time.perf_counter() - t0
+        time.sleep(0.01)
+    end = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed: {proc.stderr.read().decode()}")
+    return (end if first is None else first), end
+
+
+def startup(n: int, workers: int, src: str | None) -> dict:
+    """Median start-up of ``quadmrac campaign`` and ``quadmrac bench`` (see the docstring)."""
+    env = dict(os.environ)
+    if src:
+        env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    res = {"machine": _bench.machine(), "workers": workers, "runs": n, "src": src}
+    with tempfile.TemporaryDirectory(prefix="campaign-startup-") as tmp:
+        tmp = Path(tmp)
+        (tmp / "spec.toml").write_text(TINY_SPEC, encoding="utf-8")
+        (tmp / "suite.toml").write_text(TINY_SUITE, encoding="utf-8")
+        for what, file in (("campaign", "spec.toml"), ("bench", "suite.toml")):
+            times = []
+            for i in range(n + 1):  # the first run (compiles, or loads) is not counted
+                out = tmp / f"{what}{i}"
+                cmd = [sys.executable, "-m", "quadmrac.cli", what, str(tmp / file), "--out",
+                       str(out), "--workers", str(workers)]
+                times.append(first_flight(cmd, out, env))
+            firsts, ends = [t[0] for t in times[1:]], [t[1] for t in times[1:]]
+            res[what] = {"first_s": _bench.stats(firsts)["median"], "end_s":
+                         _bench.stats(ends)["median"], "first_runs": firsts, "end_runs": ends}
+    res["loadavg_end"] = os.getloadavg()
+    return res
+
+
+def startup_text(r: dict) -> None:
+    print(_bench.machine_line(r["machine"]))
+    print(f"start-up, {r['workers']} local workers, medians of {r['runs']} runs (warm cache"
+          f"{'; PYTHONPATH=' + r['src'] if r['src'] else ''}); load average at the end "
+          f"{r['loadavg_end'][0]:.2f}")
+    for what in ("campaign", "bench"):
+        x = r[what]
+        print(f"  quadmrac {what:8}: first flight flown {x['first_s']:.2f} s (target < "
+              f"{TARGET_STARTUP_S:.0f} s; runs {', '.join(f'{v:.2f}' for v in x['first_runs'])}"
+              f"), command ends {x['end_s']:.2f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=1000)
@@ -99,7 +184,13 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=1,
                     help="repeat the four timings round robin; medians are reported")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--startup", type=int, default=0, metavar="N",
+                    help="only the start-up: N runs of each command (medians)")
+    ap.add_argument("--src", help="with --startup: time this tree (its src/ folder)")
     args = ap.parse_args()
+    if args.startup:
+        _bench.emit(startup(args.startup, args.workers, args.src), args.json, startup_text)
+        return
     n = args.flights
     m0 = _bench.machine()
     with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp:
@@ -108,7 +199,7 @@ def main() -> None:
         spec_path.write_text(SPEC.format(flights=n), encoding="utf-8")
         spec = load_spec(spec_path)
         batches = crun.batches(spec, all_flights(spec), args.batch_size)
-        crun.warm_up(spec.base, spec.controllers, spec.profile)
+        compile_loop(spec.base, "mrac", spec.profile)
         simulate_batch([spec.base] * 2, "mrac", duration=1.0, profile=spec.profile)
 
         def batch_only():

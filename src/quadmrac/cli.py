@@ -130,6 +130,10 @@ def reproduce(out, quick, jobs, weights, robust) -> None:
               help="Re-fly one flight alone into DIR/reflown/.")
 def campaign(spec, out, workers, scheduler, batch_size, only) -> None:
     """Many flights with varied values on Dask -> DIR/flights.parquet, summary.html (docs/campaign.md)."""
+    if only is None:
+        from .campaign.engine import prestart
+
+        prestart(workers, scheduler)  # the workers' server imports while the spec is read
     from .campaign.cli import main as run
 
     run(spec, out, workers, scheduler, batch_size, only, "quadmrac " + " ".join(sys.argv[1:]))
@@ -151,6 +155,9 @@ def campaign(spec, out, workers, scheduler, batch_size, only) -> None:
 def bench(suite, out, stacks, seeds, trajectories, workers, scheduler, batch_size, profile) -> None:
     """A suite (robust, quick or a .toml) of conditions x stacks x paired seeds on Dask ->
     DIR/flights.parquet, bench.json, bench.html (docs/bench.md)."""
+    from .campaign.engine import prestart
+
+    prestart(workers, scheduler)  # the workers' server imports while the suite is read
     from .campaign.bench import main as run
 
     run(suite, out, stacks, seeds, trajectories, workers, scheduler, batch_size, profile,

@@ -4,7 +4,8 @@ load; a worst flight's `fly` command re-flies its row; bad suites and a second r
 same folder exit 2 in one line; bench.html in headless Chromium.
 
 One small suite (lqr and mrac, four conditions with different sensor delays, 3 seeds, 4 s
-helical flights scored from 1 s) is flown once on a 1-worker LocalCluster as the reference.
+helical flights scored from 1 s) is flown once with ``workers=1`` (in this process, no
+cluster) as the reference.
 """
 
 from __future__ import annotations
@@ -366,18 +367,19 @@ def test_failure_rule():
         load_suite("no-such-suite")
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
-def test_ctrl_c_or_sigterm_one_line_and_the_cluster_ends(ref, tmp_path, sig):
+@pytest.mark.parametrize("sig, workers", [("SIGINT", "2"), ("SIGTERM", "2"), ("SIGINT", "1")])
+def test_ctrl_c_or_sigterm_one_line_and_the_cluster_ends(ref, tmp_path, sig, workers):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) or SIGTERM to the
     command: exit 130, one line, no KeyboardInterrupt traceback from the workers, no process
-    of the group left; the rerun finishes with the same rows."""
+    of the group left (the workers, their server); the rerun finishes with the same rows.
+    With 1 worker (no cluster) the interrupt lands between two batches."""
     import time
 
     from tests.campaign.test_campaign import wait_for_parts
 
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "quadmrac.cli", "bench", str(ref["suite"]), "--out", str(out),
-           "--workers", "2", "--batch-size", "1", "--seeds", "12"]  # long enough to interrupt
+           "--workers", workers, "--batch-size", "1", "--seeds", "12"]  # long enough
     proc = subprocess.Popen(cmd, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     try:

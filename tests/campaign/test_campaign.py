@@ -4,8 +4,8 @@ and summary.html in headless Chromium (skipped without chromium outside CI, as i
 tests/analysis/test_report.py).
 
 One small campaign (2 controllers x 8 flights of 6 s, two varied values; the grid's last
-rotational-drag rate flips every vehicle over) is flown once on a 1-worker LocalCluster as
-the reference; every other run of it must give the same rows (all
+rotational-drag rate flips every vehicle over) is flown once with ``workers=1`` (in this
+process, no cluster) as the reference; every other run of it must give the same rows (all
 columns but the wall time, rows sorted by controller and index).
 """
 
@@ -87,7 +87,7 @@ def wait_for_parts(out, n: int, proc=None, timeout: float = 240.0) -> None:
 
 @pytest.fixture(scope="module")
 def ref(tmp_path_factory):
-    """The reference run: 1 local worker, default batch size."""
+    """The reference run: 1 worker (here, no cluster), default batch size."""
     d = tmp_path_factory.mktemp("ref")
     spec = write_spec(d)
     res = crun.run(spec, d / "out", workers=1, progress=False)
@@ -149,10 +149,34 @@ def test_two_workers_and_other_batches_same_rows(ref, tmp_path):
     pd.testing.assert_frame_equal(rows(tmp_path / "out"), ref["rows"], check_exact=True)
 
 
+def test_each_loop_compiles_once_whatever_the_workers(tmp_path):
+    """On an empty Numba cache, 2 local workers and 4 batches of lqr: one worker compiles the
+    loop (the simulator's 'compiling' line once, after the campaign's own line naming it) and
+    the other loads it from the cache; the next run compiles nothing and says nothing."""
+    spec = write_spec(tmp_path, SPEC.replace('["lqr", "mrac"]', '["lqr"]')
+                      .replace("flights = 8", "flights = 4"))
+    e = {**env(), "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    errs = []
+    for out in ("cold", "warm"):
+        p = subprocess.run([sys.executable, "-m", "quadmrac.cli", "campaign", str(spec),
+                            "--out", str(tmp_path / out), "--workers", "2", "--batch-size",
+                            "1"], env=e, capture_output=True, text=True, timeout=900)
+        assert p.returncode == 0, p.stderr
+        errs.append(p.stderr)
+    cold, warm = errs
+    assert cold.count("compiling the parallel flight loop for 'lqr'") == 1, cold
+    assert ("quadmrac: compiling 1 flight loop (lqr; without sensors) on 2 workers, first time "
+            "only") in cold.splitlines()[0]
+    assert "compiling" not in warm, warm
+    pd.testing.assert_frame_equal(rows(tmp_path / "cold"), rows(tmp_path / "warm"),
+                                  check_exact=True)
+
+
 def test_sigkill_midway_then_rerun_same_rows(ref, tmp_path):
+    """The command (2 local workers) killed mid-run, then rerun here (1 worker: no cluster)."""
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "quadmrac.cli", "campaign", str(ref["spec"]), "--out",
-           str(out), "--workers", "1", "--batch-size", "1"]
+           str(out), "--workers", "2", "--batch-size", "1"]
     err = open(tmp_path / "stderr.txt", "w")
     proc = subprocess.Popen(cmd, env=env(), stdout=subprocess.DEVNULL, stderr=err,
                             start_new_session=True)
@@ -251,7 +275,8 @@ def test_worker_killed_midway_loses_no_flight(ref, scheduler, tmp_path):
         t = threading.Thread(target=go)
         t.start()
         end = time.monotonic() + 120
-        while not c.processing(workers=[addr]).get(addr):  # the victim holds a batch
+        while not any(str(k).startswith("quadmrac-campaign-t-small-")  # it holds a batch
+                      for k in c.processing(workers=[addr]).get(addr, ())):  # (not a compile)
             assert time.monotonic() < end and t.is_alive(), "the victim got no batch"
             time.sleep(0.002)
         victim.send_signal(signal.SIGKILL)

@@ -6,8 +6,18 @@ keeps the Parquet parts and ``campaign.json``, :mod:`.summary` writes ``summary.
 ``quadmrac bench SUITE --out DIR`` (docs/bench.md): :mod:`.suite` reads a suite of named
 conditions and gives its paired flights, :mod:`.bench` flies them, :mod:`.bench_page` writes
 ``bench.json`` and ``bench.html``. :mod:`.engine` is what both share (the Dask cluster, the
-folder lock, signals).
+loops compiled, the output folder's state and lock, signals).
 Needs the ``campaign`` extra (``pip install 'quadmrac[campaign]'``: dask[distributed], pyarrow).
+``SpecError`` and ``load_spec`` are imported on first use (so that importing :mod:`.engine`
+to start the workers' server costs nothing).
 """
 
-from .spec import SpecError, load_spec  # noqa: F401
+__all__ = ["SpecError", "load_spec"]
+
+
+def __getattr__(name):
+    if name in __all__:
+        from . import spec
+
+        return getattr(spec, name)
+    raise AttributeError(f"module 'quadmrac.campaign' has no attribute {name!r}")

@@ -23,7 +23,8 @@ import time
 from pathlib import Path
 
 from ..io import atomic_write_text
-from .engine import LOCK, default_batch_size, fly_tasks, folder_lock
+from . import engine
+from .engine import default_batch_size, fly_tasks, folder_lock
 from .run import _now, _versions, _part_files, write_rows
 from .spec import SpecError, check_size
 from .suite import (SCENARIOS, BenchFlight, Suite, all_flights, load_suite, scenario_file)
@@ -72,13 +73,6 @@ def fly_batch(scenario, stack: str, profile: str, suite_name: str, fail_rmse_m: 
     return rows
 
 
-def warm_up(scenario, stacks, profile: str) -> None:
-    from ..sim.simulate import simulate_batch
-
-    for s in stacks:
-        simulate_batch([scenario], s, duration=0.05, profile=profile)
-
-
 # ----- parts and state ------------------------------------------------------------------------
 def part_path(out: Path, rows: list[dict]) -> Path:
     r = rows[0]
@@ -121,29 +115,9 @@ def _identity(suite: Suite) -> dict:
 
 
 def check_out_dir(out: Path, suite: Suite) -> dict | None:
-    if not out.exists():
-        return None
-    if not out.is_dir():
-        raise ValueError(f"--out '{out}' exists and is not a directory")
-    state_file = out / STATE
-    if not state_file.is_file():
-        if any(p.name not in (LOCK, "reflown") for p in out.iterdir()):
-            raise ValueError(f"--out '{out}' is not empty and holds no {STATE}: not a bench "
-                             "folder; give a new folder")
-        return None
-    try:
-        state = json.loads(state_file.read_text(encoding="utf-8"))
-        old = {"suite": state["suite"], "scenarios": state["scenarios"]}
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ValueError(f"{state_file}: unreadable ({e}); give a new --out") from None
-    new = json.loads(json.dumps(_identity(suite)))
-    if old != new:
-        from .run import _first_difference
-
-        raise ValueError(f"--out '{out}' holds bench '{state['suite'].get('name')}' with "
-                         f"another suite or options ({_first_difference(old, new)}); rerun "
-                         "with the same ones or give a new --out")
-    return state
+    """The state of an earlier run of the same suite and options in ``out`` (None if new)."""
+    return engine.check_out_dir(out, STATE, _identity(suite), "bench",
+                                "another suite or options", "the same ones")
 
 
 def write_state(out: Path, suite: Suite, done: int, created: str, command: str,
@@ -172,6 +146,7 @@ def run(suite_src, out, stacks=None, seeds=None, trajectories=None, profile=None
     from .run import check_engine_options
 
     check_engine_options(workers, scheduler, batch_size)
+    engine.prestart(workers, scheduler, client)  # its imports overlap the checks below
     suite = load_suite(suite_src, stacks=stacks, seeds=seeds, trajectories=trajectories,
                        profile=profile)
     for (c, t), (sc, _) in suite.scenarios.items():
@@ -211,7 +186,7 @@ def _run_locked(suite, out, workers, scheduler, batch_size, client, progress, co
             key = (f"quadmrac-bench-{suite.name}-{f.condition}-{f.trajectory}-{f.stack}-"
                    f"{f.index}-{b[-1].index}-{token}")
             tasks.append((key, fly_batch, (sc, f.stack, suite.profile, suite.name,
-                                           suite.fail_rmse_m, b)))
+                                           suite.fail_rmse_m, b), (f.stack, suite.profile, sc)))
         return tasks
 
     def write(rows) -> None:
@@ -219,14 +194,12 @@ def _run_locked(suite, out, workers, scheduler, batch_size, client, progress, co
         n_done[0] += len(rows)
 
     t0 = time.perf_counter()
-    start_s = 0.0
+    times = {"start_s": 0.0, "first_s": None, "compiled": 0}
     if todo:
-        first = next(iter(suite.scenarios.values()))[0]
-        start_s = fly_tasks(make_tasks, write, (warm_up, (first, suite.stacks, suite.profile)),
-                            workers=workers, scheduler=scheduler, client=client,
-                            progress=progress, total=suite.total, initial=n_done[0],
-                            desc=f"bench {suite.name}", start=start,
-                            tick=lambda: write_state(out, suite, n_done[0], created, command))
+        times = fly_tasks(make_tasks, write, workers=workers, scheduler=scheduler,
+                          client=client, progress=progress, total=suite.total,
+                          initial=n_done[0], desc=f"bench {suite.name}", start=start,
+                          tick=lambda: write_state(out, suite, n_done[0], created, command))
     else:
         start()
     t1 = time.perf_counter()
@@ -239,7 +212,7 @@ def _run_locked(suite, out, workers, scheduler, batch_size, client, progress, co
     build_page(out, suite, rows, res)
     t2 = time.perf_counter()
     return {"flown": len(todo), "done": n_done[0], "total": suite.total, "wall_s": t2 - t0,
-            "fly_s": t1 - t0, "start_s": start_s, "page_s": t2 - t1, "out": str(out),
+            "fly_s": t1 - t0, **times, "page_s": t2 - t1, "out": str(out),
             "results": res, "suite": suite}
 
 

@@ -1,22 +1,32 @@
-"""What campaigns and benches share: the Dask cluster, the tasks, the folder lock, signals.
+"""What campaigns and benches share: the Dask cluster, the tasks, the loops they compile, the
+output folder's state and lock, signals.
 
 :func:`fly_tasks` runs a list of pure tasks (each returns the rows of one batch of flights) on
 a LocalCluster of ``workers`` processes, on a scheduler, or on a given client, and hands each
 finished batch's rows to ``write`` in the calling process (the only one that writes files).
-:func:`folder_lock` keeps a second run out of an output folder while the first runs;
-:func:`interrupts` turns SIGTERM into Ctrl-C for the calling process, and the local workers are
-started with SIGINT ignored (they are ended by the cluster's shutdown, not by the terminal's
-Ctrl-C, so they print nothing).
+Each task names the flight loop it flies (stack, profile, sensors or not: one compiled kernel,
+:func:`quadmrac.sim.loop.kernels`); a loop the disk cache does not hold yet is compiled once,
+by one worker, before the flights that need it (:func:`compile_loop`), so the other workers
+load it from Numba's cache instead of each compiling it.
+The local workers are forked from a server process that has imported what their tasks need
+(:func:`start_forkserver`, started early), rather than each started as a new interpreter.
+:func:`check_out_dir` is the state check of an output folder (a rerun must be of the same
+spec or suite); :func:`folder_lock` keeps a second run out of it while the first runs;
+:func:`interrupts` turns SIGTERM into Ctrl-C for the calling process, and the local workers
+ignore SIGINT (they are ended by the cluster's shutdown, not by the terminal's Ctrl-C, so
+they print nothing).
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import signal
 import sys
 import time
+import uuid
 from pathlib import Path
 
 DEFAULT_BATCH = 32
@@ -50,17 +60,122 @@ def _sigint_ignored():
         signal.signal(signal.SIGINT, old)
 
 
+# what a local worker's tasks import: loaded once in the server the workers are forked from
+PRELOAD = ("distributed", "quadmrac.campaign.run", "quadmrac.campaign.bench",
+           "quadmrac.analysis.experiments", "quadmrac.analysis.metrics", "quadmrac.sim.simulate")
+
+
+def start_forkserver() -> None:
+    """Start (once per process; it returns at once) the server process the local workers are
+    forked from: it imports :data:`PRELOAD` meanwhile, so a worker starts as a fork of it
+    instead of a new interpreter importing distributed, NumPy, Numba and quadmrac (measured:
+    benchmarks/campaign_speed.py, docs/benchmarks.md). Started with SIGINT ignored, which its
+    children inherit. Safe to fork: the server never runs a compiled kernel (no Numba
+    threads), and forks from one thread."""
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    multiprocessing.get_context("forkserver").set_forkserver_preload(list(PRELOAD))
+    with _sigint_ignored():
+        forkserver.ensure_running()
+
+
+def in_process(workers, scheduler, client) -> bool:
+    """Whether the flights are flown here, without a cluster: ``--workers 1`` (the rows are
+    the same: each task is a pure function of its arguments)."""
+    return client is None and scheduler is None and workers == 1
+
+
+def prestart(workers, scheduler, client=None) -> None:
+    """Start the local workers' server now if a LocalCluster will be needed (call it first:
+    it imports while the spec or suite is read and checked)."""
+    if client is None and scheduler is None and workers != 1:
+        start_forkserver()
+
+
+@contextlib.contextmanager
 def local_cluster(workers: int):
-    """A LocalCluster of ``workers`` processes, one Dask thread each, that ignore SIGINT and
-    log only CRITICAL (a task's error reaches this process through its future; at an
-    interrupt, the workers would log the closed scheduler, with tracebacks)."""
+    """A LocalCluster of ``workers`` processes forked from :func:`start_forkserver`'s server,
+    one Dask thread each, that ignore SIGINT and log only CRITICAL (a task's error reaches
+    this process through its future; at an interrupt, the workers would log the closed
+    scheduler, with tracebacks); no dashboard."""
     import logging
 
+    import dask
+
+    import distributed.utils
+
+    start_forkserver()
+    # distributed's own forkserver preload imports pandas and others here first: ours is set
+    setattr(distributed.utils, "_forkserver_preload_set", True)
     from distributed import LocalCluster
 
-    with _sigint_ignored():
-        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.CRITICAL)
+    # for the cluster's life: a worker the nanny restarts is forked the same way
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        with _sigint_ignored():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL,
+                                   # its HTTP server (health routes) on a free local port: on
+                                   # the default, a second cluster warns of the port in use
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+        with cluster:
+            yield cluster
+
+
+# ----- the flight loops the tasks fly --------------------------------------------------------------
+def loop_key(stack: str, profile: str, scenario) -> tuple:
+    """What picks a flight's compiled loop: the stack, the profile, and whether the scenario
+    has the sensors of sensing/ (:func:`quadmrac.sim.loop.sensing_functions`)."""
+    return (stack, profile, getattr(scenario, "sensing", None) is not None)
+
+
+def compile_loop(scenario, stack: str, profile: str) -> float:
+    """Compile (or load from Numba's disk cache) the batch loop of ``stack`` for flights like
+    ``scenario``, in this process: a 0.05 s flight. Returns its wall seconds."""
+    from ..sim.simulate import simulate_batch
+
+    t0 = time.perf_counter()
+    simulate_batch([scenario], stack, duration=0.05, profile=profile)
+    return time.perf_counter() - t0
+
+
+def is_compiled(key: tuple) -> bool:
+    """Whether Numba's disk cache (or this process) holds the batch loop of ``key``."""
+    from ..control.stacks import get_stack
+    from ..sim import loop
+
+    stack = get_stack(key[0], key[1])
+    return loop.is_compiled(loop.kernels(stack.position, stack.attitude, key[2])[1])
+
+
+def compile_order(keys) -> list:
+    """Longest compile first (so that the last worker to finish is not the one that started
+    the longest): loops with sensors (the estimator), then the network stacks (nnmrac-*,
+    twice the others' compile time in docs/benchmarks.md), then the rest, each in the given
+    order."""
+    keys = list(keys)
+    return sorted(keys, key=lambda k: (not k[2], not k[0].startswith("nnmrac"), keys.index(k)))
+
+
+def _after(ready, fn, *args):
+    """``fn(*args)``, run once ``ready`` (the loop's compile task, or None) has finished."""
+    return fn(*args)
+
+
+def _loops_line(keys, workers: int) -> str:
+    names = ", ".join(dict.fromkeys(k[0] for k in keys))
+    sensed = {k[2] for k in keys}
+    which = ("with sensors" if sensed == {True} else "without sensors" if sensed == {False}
+             else "with and without sensors")
+    return (f"quadmrac: compiling {len(keys)} flight loop{'s' * (len(keys) != 1)} ({names}; "
+            f"{which}) on {workers} worker{'s' * (workers != 1)}, first time only "
+            f"({loop_time()} each)")
+
+
+def loop_time() -> str:
+    from ..sim import loop
+
+    return loop.COMPILE_TIME
 
 
 @contextlib.contextmanager
@@ -80,6 +195,48 @@ def interrupts():
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+def first_difference(a, b, prefix="") -> str:
+    """Where two JSON values first differ, as ``'key.sub': A there, B here``."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if a.get(k) != b.get(k):
+                return first_difference(a.get(k), b.get(k), f"{prefix}{k}.")
+    return f"'{prefix[:-1]}': {json.dumps(a)} there, {json.dumps(b)} here"
+
+
+def check_out_dir(out: Path, state_name: str, identity: dict, what: str, other: str,
+                  same: str) -> dict | None:
+    """The state (``out/state_name``, JSON) of an earlier run into ``out``, None if ``out`` is
+    new (or holds nothing but the lock and ``reflown/``, what ``--only`` writes).
+
+    ``identity``: what a rerun into the same folder must match (its keys are looked up in the
+    state; the first one holds the run's ``name``); another one is refused in one line
+    naming the first difference (``what``: campaign or bench; ``other``: what differs;
+    ``same``: what to rerun with), and so is a folder that holds other files and no state."""
+    if not out.exists():
+        return None
+    if not out.is_dir():
+        raise ValueError(f"--out '{out}' exists and is not a directory")
+    state_file = out / state_name
+    if not state_file.is_file():
+        if any(p.name not in (LOCK, "reflown") for p in out.iterdir()):
+            raise ValueError(f"--out '{out}' is not empty and holds no {state_name}: not a "
+                             f"{what} folder; give a new folder")
+        return None
+    try:
+        state = json.loads(state_file.read_text(encoding="utf-8"))
+        old = {k: state[k] for k in identity}
+        name = state[next(iter(identity))].get("name")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise ValueError(f"{state_file}: unreadable ({e}); give a new --out") from None
+    new = json.loads(json.dumps(identity))
+    if old != new:
+        raise ValueError(f"--out '{out}' holds {what} '{name}' with {other} "
+                         f"({first_difference(old, new)}); rerun with {same} or give a new "
+                         "--out")
+    return state
 
 
 @contextlib.contextmanager
@@ -114,54 +271,108 @@ def folder_lock(out: Path, what: str):
         os.close(fd)
 
 
-def fly_tasks(make_tasks, write, warm, *, workers=None, scheduler=None, client=None,
-              progress=True, total=0, initial=0, desc="", start=None, tick=None) -> float:
+def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
+              progress=True, total=0, initial=0, desc="", start=None, tick=None) -> dict:
     """Run the tasks ``make_tasks(n_threads, numba_threads)`` gives (a list of ``(key, fn,
-    args)``, ``fn(*args, numba_threads)`` returning a list of rows) and call ``write(rows)`` here
-    for each finished one. ``warm``: ``(fn, args)`` run once here before local workers start
-    (Numba's cache then holds what they load) and once on every worker. ``start()`` is called
-    once the cluster is ready (nothing should be written before), ``tick()`` at most once a
-    second. Returns the seconds until the cluster was ready."""
+    args, loop)``, ``fn(*args, numba_threads)`` returning a list of rows, ``loop`` = ``(stack,
+    profile, scenario)`` the flight loop it flies) and call ``write(rows)`` here for each
+    finished one: on a new LocalCluster of ``workers`` processes (default all cores), on
+    ``scheduler``, on ``client``, or here without a cluster with ``workers=1``.
+
+    On a cluster, each loop not compiled yet is compiled once first, by one worker (a task of
+    its own, longest first, one line printed), and the flights of a loop wait for it only;
+    on a scheduler of others (whose workers' caches this process cannot see) every loop gets
+    that task (a cache load when compiled). ``start()`` is called once the cluster is ready
+    (nothing should be written before), ``tick()`` at most once a second. Returns the seconds
+    until the cluster was ready (``start_s``) and until the first batch was written
+    (``first_s``), and how many loops were compiled (``compiled``; None on a scheduler)."""
     from contextlib import ExitStack
 
-    from distributed import Client, as_completed
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    threads = None  # a cluster of others: its workers' own Numba settings
-    with ExitStack() as stack:
-        if client is None:
-            if scheduler is None:
-                warm[0](*warm[1])
-                workers = workers or os.cpu_count() or 1
-                threads = local_threads(workers)
-                cluster = stack.enter_context(local_cluster(workers))
-                client = stack.enter_context(Client(cluster))
-            else:
-                try:
-                    client = stack.enter_context(Client(scheduler, timeout="30s"))
-                except (OSError, TimeoutError, ValueError, TypeError) as e:
-                    raise ValueError(f"--scheduler {scheduler}: cannot connect ({e})") from None
-        client.run(warm[0], *warm[1])
-        start_s = time.perf_counter() - t0
+    local = client is None and scheduler is None
+    threads = tasks = need = None  # threads None: a cluster of others' own Numba settings
+    if local:  # what to fly and compile, while the workers' server imports
+        workers = workers or os.cpu_count() or 1
+        threads = local_threads(workers)
+        tasks = make_tasks(workers, threads)
+        need = [k for k in compile_order(_loops(tasks)) if not is_compiled(k)]
+        if need and workers > 1:
+            print(_loops_line(need, workers), file=sys.stderr, flush=True)
+    marks = {"start_s": None, "first_s": None, "compiled": None if need is None else len(need)}
+
+    def ready() -> None:
+        marks["start_s"] = time.perf_counter() - t0
         if start is not None:
             start()
-        n_threads = sum(client.nthreads().values())
-        futures = [client.submit(fn, *args, threads, key=key, pure=False)
-                   for key, fn, args in make_tasks(n_threads, threads)]
-        bar = stack.enter_context(tqdm(total=total, initial=initial, desc=desc, unit="flight",
-                                       file=sys.stderr, disable=not progress))
-        last = time.monotonic()
-        for fut in as_completed(futures):
-            try:
-                rows = fut.result()
-            except Exception as e:
-                raise RuntimeError(f"{desc}: a batch failed ({fut.key}): "
-                                   f"{type(e).__name__}: {e}") from e
+
+    with ExitStack() as stack:
+        bar = None
+
+        def written(rows) -> None:
+            nonlocal last
             write(rows)
-            fut.release()
+            if marks["first_s"] is None:
+                marks["first_s"] = time.perf_counter() - t0
             bar.update(len(rows))
             if tick is not None and time.monotonic() - last > 1.0:
                 tick()
                 last = time.monotonic()
-    return start_s
+
+        def new_bar():
+            return stack.enter_context(tqdm(total=total, initial=initial, desc=desc,
+                                            unit="flight", file=sys.stderr,
+                                            disable=not progress))
+        last = time.monotonic()
+        if in_process(workers, scheduler, client):  # here: each task as a worker runs it
+            ready()
+            bar = new_bar()
+            for key, fn, args, _ in tasks:
+                written(_run_task(desc, key, fn, *args, threads))
+            return marks
+        from distributed import Client, as_completed
+
+        if local:
+            cluster = stack.enter_context(local_cluster(workers))
+            client = stack.enter_context(Client(cluster))
+        elif client is None:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout="30s"))
+            except (OSError, TimeoutError, ValueError, TypeError) as e:
+                raise ValueError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+        ready()
+        if not local:
+            tasks = make_tasks(sum(client.nthreads().values()), threads)
+            need = compile_order(_loops(tasks))
+        loops = _loops(tasks)
+        token = uuid.uuid4().hex[:12]  # fresh: a rerun on a scheduler compiles (loads) again
+        compiled = {k: client.submit(compile_loop, *loops[k], pure=False,
+                                     key=f"quadmrac-compile-{k[0]}-{k[1]}-{int(k[2])}-{token}",
+                                     priority=len(need) - i)
+                    for i, k in enumerate(need)}
+        futures = [client.submit(_after, compiled.get(loop_key(*loop)), fn, *args, threads,
+                                 key=key, pure=False) for key, fn, args, loop in tasks]
+        bar = new_bar()
+        for fut in as_completed(futures):
+            written(_run_task(desc, fut.key, fut.result))
+            fut.release()
+    return marks
+
+
+def _loops(tasks) -> dict:
+    """{loop key: (scenario, stack, profile)} of the tasks' loops (the first scenario of each:
+    what :func:`compile_loop` flies), in the tasks' order."""
+    loops: dict = {}
+    for *_, (name, profile, scenario) in tasks:
+        loops.setdefault(loop_key(name, profile, scenario), (scenario, name, profile))
+    return loops
+
+
+def _run_task(desc: str, key: str, fn, *args):
+    """``fn(*args)`` (a task, or a future's result); an error in it is one RuntimeError naming
+    the batch (a flight that fails is a bug: every value was checked before the first)."""
+    try:
+        return fn(*args)
+    except Exception as e:
+        raise RuntimeError(f"{desc}: a batch failed ({key}): {type(e).__name__}: {e}") from e

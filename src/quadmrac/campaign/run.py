@@ -29,6 +29,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..io import atomic_write, atomic_write_text
+from . import engine
 from .engine import (DEFAULT_BATCH, LOCK, default_batch_size, fly_tasks, folder_lock,  # noqa: F401
                      local_cluster, local_threads)
 from .spec import (FlightSpec, Spec, SpecError, all_flights, apply_values, check_spec_size,
@@ -160,38 +161,12 @@ def _scenario_json(spec: Spec) -> dict:
     return d
 
 
-def _first_difference(a, b, prefix="") -> str:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(a) + [k for k in b if k not in a]:
-            if a.get(k) != b.get(k):
-                return _first_difference(a.get(k), b.get(k), f"{prefix}{k}.")
-    return f"'{prefix[:-1]}': {json.dumps(a)} there, {json.dumps(b)} here"
-
-
 def check_out_dir(out: Path, spec: Spec) -> dict | None:
     """The state of an earlier run of the same spec in ``out`` (None if ``out`` is new);
     another spec, or a folder that is not a campaign, is refused in one line."""
-    if not out.exists():
-        return None
-    if not out.is_dir():
-        raise ValueError(f"--out '{out}' exists and is not a directory")
-    state_file = out / STATE
-    if not state_file.is_file():
-        if any(p.name not in ("reflown", LOCK) for p in out.iterdir()):  # reflown/: --only
-            raise ValueError(f"--out '{out}' is not empty and holds no {STATE}: not a "
-                             "campaign folder; give a new folder")
-        return None
-    try:
-        state = json.loads(state_file.read_text(encoding="utf-8"))
-        old = {"spec": state["spec"], "scenario": state["scenario"]}
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ValueError(f"{state_file}: unreadable ({e}); give a new --out") from None
-    new = {"spec": spec.to_json(), "scenario": _scenario_json(spec)}
-    if old != new:
-        raise ValueError(f"--out '{out}' holds campaign '{state['spec'].get('name')}' with "
-                         f"another spec ({_first_difference(old, new)}); rerun with its spec "
-                         "or give a new --out")
-    return state
+    return engine.check_out_dir(out, STATE, {"spec": spec.to_json(),
+                                             "scenario": _scenario_json(spec)},
+                                "campaign", "another spec", "its spec")
 
 
 def write_state(out: Path, spec: Spec, done: int, created: str, command: str) -> None:
@@ -216,16 +191,6 @@ def batches(spec: Spec, todo: list[FlightSpec], batch_size: int) -> list[list[Fl
     return [g[i:i + batch_size] for g in groups.values() for i in range(0, len(g), batch_size)]
 
 
-def warm_up(base, controllers, profile: str) -> None:
-    """Compile (or load from Numba's cache) each controller's batch kernel once in this
-    process: here before local workers start (they then find it in the cache instead of
-    compiling it each), and on every worker before the batches (Client.run)."""
-    from ..sim.simulate import simulate_batch
-
-    for c in controllers:
-        simulate_batch([base], c, duration=0.05, profile=profile)
-
-
 def run(spec_path, out, workers: int | None = None, scheduler: str | None = None,
         batch_size: int | None = None, client=None, progress: bool = True,
         command: str = "") -> dict:
@@ -234,6 +199,7 @@ def run(spec_path, out, workers: int | None = None, scheduler: str | None = None
     ``client``: a ``distributed.Client`` to use (else one on ``scheduler``, else on a new
     LocalCluster of ``workers`` processes, default all cores). Returns counts and paths."""
     check_engine_options(workers, scheduler, batch_size)
+    engine.prestart(workers, scheduler, client)  # its imports overlap the checks below
     spec = load_spec(spec_path)
     check_spec_size(spec, batch_size or DEFAULT_BATCH)
     out = Path(out)
@@ -273,7 +239,8 @@ def _run_locked(spec, spec_path, out, workers, scheduler, batch_size, client, pr
         size = batch_size or default_batch_size(len(todo), n_threads)
         token = tokenize(json.dumps(spec.to_json(), sort_keys=True), _scenario_json(spec))
         return [(f"quadmrac-campaign-{spec.name}-{b[0].controller}-{b[0].index}-"
-                 f"{b[-1].index}-{token}", fly_batch, (spec.base, b[0].controller, spec.profile, b))
+                 f"{b[-1].index}-{token}", fly_batch, (spec.base, b[0].controller, spec.profile, b),
+                 (b[0].controller, spec.profile, apply_values(spec.base, b[0].values, b[0].seed)))
                 for b in batches(spec, todo, size)]
 
     def write(rows) -> None:
@@ -281,14 +248,12 @@ def _run_locked(spec, spec_path, out, workers, scheduler, batch_size, client, pr
         n_done[0] += len(rows)
 
     t0 = time.perf_counter()
-    start_s = 0.0
+    times = {"start_s": 0.0, "first_s": None, "compiled": 0}
     if todo:
-        start_s = fly_tasks(make_tasks, write, (warm_up, (spec.base, spec.controllers,
-                                                          spec.profile)),
-                            workers=workers, scheduler=scheduler, client=client,
-                            progress=progress, total=spec.total, initial=n_done[0],
-                            desc=spec.name, start=start,
-                            tick=lambda: write_state(out, spec, n_done[0], created, command))
+        times = fly_tasks(make_tasks, write, workers=workers, scheduler=scheduler,
+                          client=client, progress=progress, total=spec.total,
+                          initial=n_done[0], desc=spec.name, start=start,
+                          tick=lambda: write_state(out, spec, n_done[0], created, command))
         write_state(out, spec, n_done[0], created, command)
     else:
         start()
@@ -298,7 +263,7 @@ def _run_locked(spec, spec_path, out, workers, scheduler, batch_size, client, pr
     build_summary(out, spec, read_flights(out), command_spec=str(spec.source))
     t2 = time.perf_counter()
     return {"flown": len(todo), "done": n_done[0], "total": spec.total, "wall_s": t2 - t0,
-            "fly_s": t1 - t0, "start_s": start_s, "summary_s": t2 - t1, "out": str(out)}
+            "fly_s": t1 - t0, **times, "summary_s": t2 - t1, "out": str(out)}
 
 
 # ----- one flight alone ----------------------------------------------------------------------------
