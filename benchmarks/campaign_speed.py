@@ -24,8 +24,7 @@ beside it: this process (all its threads) plus its reaped children (the local wo
 
 Start-up (issue 17 item 4: under 3 s once compiled): ``--startup N`` runs, N times each,
 ``quadmrac campaign`` on a 2-flight, 0.5 s campaign (lqr) and ``quadmrac bench`` on a 1-flight
-suite, each as a new process, without ``--workers`` (so few flights, compiled: flown in the
-command's process) and with ``--workers W`` (a LocalCluster), after one uncounted run (the
+suite, each as a new process with ``--workers`` local workers, after one uncounted run (the
 loops compiled, Numba's cache warm), and reports the median time from the command to its first
 flight flown (the first part file in ``flights.parquet/``, polled every 10 ms) and to its end.
 ``--src DIR`` times another tree's commands (``PYTHONPATH=DIR``: a before/after on the same
@@ -152,29 +151,27 @@ def startup(n: int, workers: int, src: str | None) -> dict:
         (tmp / "spec.toml").write_text(TINY_SPEC, encoding="utf-8")
         (tmp / "suite.toml").write_text(TINY_SUITE, encoding="utf-8")
         for what, file in (("campaign", "spec.toml"), ("bench", "suite.toml")):
-            for w in (None, workers):
-                times = []
-                for i in range(n + 1):  # the first run (compiles, or loads) is not counted
-                    out = tmp / f"{what}{w}-{i}"
-                    cmd = [sys.executable, "-m", "quadmrac.cli", what, str(tmp / file),
-                           "--out", str(out)] + ([] if w is None else ["--workers", str(w)])
-                    times.append(first_flight(cmd, out, env))
-                firsts, ends = [t[0] for t in times[1:]], [t[1] for t in times[1:]]
-                res[f"{what}" + ("" if w is None else f" --workers {w}")] = {
-                    "first_s": _bench.stats(firsts)["median"], "end_s":
-                    _bench.stats(ends)["median"], "first_runs": firsts, "end_runs": ends}
+            times = []
+            for i in range(n + 1):  # the first run (compiles, or loads) is not counted
+                out = tmp / f"{what}{i}"
+                cmd = [sys.executable, "-m", "quadmrac.cli", what, str(tmp / file), "--out",
+                       str(out), "--workers", str(workers)]
+                times.append(first_flight(cmd, out, env))
+            firsts, ends = [t[0] for t in times[1:]], [t[1] for t in times[1:]]
+            res[what] = {"first_s": _bench.stats(firsts)["median"], "end_s":
+                         _bench.stats(ends)["median"], "first_runs": firsts, "end_runs": ends}
     res["loadavg_end"] = os.getloadavg()
     return res
 
 
 def startup_text(r: dict) -> None:
     print(_bench.machine_line(r["machine"]))
-    print(f"start-up, medians of {r['runs']} runs (warm cache"
+    print(f"start-up, {r['workers']} local workers, medians of {r['runs']} runs (warm cache"
           f"{'; PYTHONPATH=' + r['src'] if r['src'] else ''}); load average at the end "
           f"{r['loadavg_end'][0]:.2f}")
-    for what in [k for k in r if k.startswith(("campaign", "bench"))]:
+    for what in ("campaign", "bench"):
         x = r[what]
-        print(f"  quadmrac {what:20}: first flight flown {x['first_s']:.2f} s (target < "
+        print(f"  quadmrac {what:8}: first flight flown {x['first_s']:.2f} s (target < "
               f"{TARGET_STARTUP_S:.0f} s; runs {', '.join(f'{v:.2f}' for v in x['first_runs'])}"
               f"), command ends {x['end_s']:.2f} s")
 

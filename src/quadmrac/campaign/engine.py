@@ -82,7 +82,7 @@ def start_forkserver() -> None:
 
 def in_process(workers, scheduler, client) -> bool:
     """Whether the flights are flown here, without a cluster: ``--workers 1`` (the rows are
-    the same: each task is a pure function of its arguments; see also :func:`fly_tasks`)."""
+    the same: each task is a pure function of its arguments)."""
     return client is None and scheduler is None and workers == 1
 
 
@@ -277,9 +277,7 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
     args, loop)``, ``fn(*args, numba_threads)`` returning a list of rows, ``loop`` = ``(stack,
     profile, scenario)`` the flight loop it flies) and call ``write(rows)`` here for each
     finished one: on a new LocalCluster of ``workers`` processes (default all cores), on
-    ``scheduler``, on ``client``, or here without a cluster: with ``workers=1``, or with
-    ``workers`` None when at most DEFAULT_BATCH flights are left (``total - initial``) and
-    their loops are compiled (a cluster would take longer to start than they take to fly).
+    ``scheduler``, on ``client``, or here without a cluster with ``workers=1``.
 
     On a cluster, each loop not compiled yet is compiled once first, by one worker (a task of
     its own, longest first, one line printed), and the flights of a loop wait for it only;
@@ -296,14 +294,10 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
     local = client is None and scheduler is None
     threads = tasks = need = None  # threads None: a cluster of others' own Numba settings
     if local:  # what to fly and compile, while the workers' server imports
-        auto = workers is None
         workers = workers or os.cpu_count() or 1
-        tasks = make_tasks(workers, local_threads(workers))
-        need = [k for k in compile_order(_loops(tasks)) if not is_compiled(k)]
-        if auto and not need and total - initial <= DEFAULT_BATCH:
-            workers = 1  # a few flights, nothing to compile: here, sooner than a cluster
-            tasks = make_tasks(1, local_threads(1))
         threads = local_threads(workers)
+        tasks = make_tasks(workers, threads)
+        need = [k for k in compile_order(_loops(tasks)) if not is_compiled(k)]
         if need and workers > 1:
             print(_loops_line(need, workers), file=sys.stderr, flush=True)
     marks = {"start_s": None, "first_s": None, "compiled": None if need is None else len(need)}
