@@ -12,12 +12,14 @@ flights are timed three ways, after an uncounted warm-up (kernel compilation or 
   threads as above; the metrics run on one core);
 - ``campaign``: ``quadmrac.campaign.run.run`` as ``quadmrac campaign`` calls it, on a new
   LocalCluster of ``--workers`` processes (one Dask thread, cores / workers Numba threads
-  each): warm-up, cluster start, workers' warm-up (``start_s``), the tasks, the Parquet parts,
+  each): cluster start (``start_s``), the loops' loads, the tasks, the Parquet parts,
   campaign.json (all of it: ``fly_s``); the summary page is timed apart.
 
 Wall time on a machine shared with others measures the others too, so CPU time is reported
 beside it: this process (all its threads) plus its reaped children (the local workers), from
-``getrusage``; the campaign's until the summary page starts. The fixed cost of a campaign (start, imports in the workers) is measured by a
+``getrusage``; the campaign's until the summary page starts. (Since the local workers are
+forked from a forkserver, not this process, their CPU time is no longer in RUSAGE_CHILDREN:
+the campaign's CPU figure counts this process only; docs/campaign.md.) The fixed cost of a campaign (start, imports in the workers) is measured by a
 2-flight campaign and subtracted for the steady overhead. Dask overhead = campaign / batch - 1
 (target < 15 %); the 10,000-flight estimate is start_s + 10,000 x (fly_s - start_s) / N
 (target < 10 min).
