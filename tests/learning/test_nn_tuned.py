@@ -27,11 +27,15 @@ FAST = dict(plant_epochs=30, init_epochs=30, max_nfev=3)
 # Re-measured with issue 18's saturation handling (2026-12-19; docs/paper-map.md, "A known
 # limit"): helical mrac 0.00263 -> 0.00269, nnmrac-offline 0.00272 -> 0.00277, nnmrac-online
 # 0.00279 -> 0.00286; main unchanged
+# Retrained tuned attitude networks (references of both signs) behind the prioritising
+# allocation with u(k-1) as made (2026-12-20; docs/neural-tuned.md, "Wind and saturation"):
+# helical nnmrac-offline 0.00277 -> 0.00219, nnmrac-online 0.00286 -> 0.00263; main
+# nnmrac-offline 0.00287 -> 0.00289, nnmrac-online 0.00299 -> 0.00300
 MEASURED = {
-    ("helical", "mrac"): 0.00269, ("helical", "nnmrac-offline"): 0.00277,
-    ("helical", "nnmrac-online"): 0.00286,  # attitude networks online (issue 10 item 6)
-    ("main", "mrac"): 0.00300, ("main", "nnmrac-offline"): 0.00287,
-    ("main", "nnmrac-online"): 0.00299,
+    ("helical", "mrac"): 0.00269, ("helical", "nnmrac-offline"): 0.00219,
+    ("helical", "nnmrac-online"): 0.00263,  # attitude networks online (issue 10 item 6)
+    ("main", "mrac"): 0.00300, ("main", "nnmrac-offline"): 0.00289,
+    ("main", "nnmrac-online"): 0.00300,
 }
 
 

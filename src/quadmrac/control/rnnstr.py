@@ -40,7 +40,8 @@ from .networks import ffnn_forward_one, ffnn_online_update_one, flat_ranges, fla
 from . import mrac, robust
 from .nnmrac import max_grad_norm2
 from .conversion import body_moments
-from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_WIDTH, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
+from ..model.params import P_JXX, P_JYY, P_JZZ
+from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_UACH, CMD_WIDTH, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
                   Law, LawSpec, make_law)
 
 H = 0.05  # sample time [s] (section III-D)
@@ -88,6 +89,32 @@ _S_MEM = _S_REF + 3
 _S_NETS = _S_MEM + 6
 
 
+@njit(cache=True, inline="always")
+def axis_moments(q, u, p, out):
+    """The axis moments V = J G(q) J^-1 U of body moments U: the inverse of
+    :func:`~quadmrac.control.conversion.body_moments` (G = q0 I + [q_v]x)."""
+    jx, jy, jz = p[P_JXX], p[P_JYY], p[P_JZZ]
+    w0, w1, w2 = u[0] / jx, u[1] / jy, u[2] / jz
+    q0, a, b, c = q[0], q[1], q[2], q[3]
+    out[0] = jx * (q0 * w0 + b * w2 - c * w1)
+    out[1] = jy * (q0 * w1 + c * w0 - a * w2)
+    out[2] = jz * (q0 * w2 + a * w1 - b * w0)
+    return out
+
+
+@njit(cache=True, inline="always")
+def unwind(law, q, cmd, v):
+    """Anti-windup of the tuned law behind the prioritising allocation: when the last
+    allocation could not make the demand, u(k-1) (the networks' input, as eq. 27's plant
+    saw it) becomes the axis moment the rotors made (``CMD_UACH`` through
+    :func:`axis_moments`), not the one asked for. ``v`` (3,) scratch. No-op otherwise."""
+    if (law.output == OUT_MOMENTS_PRIORITISED and cmd.shape[0] >= CMD_WIDTH
+            and cmd[CMD_LIMITED] != 0.0):
+        axis_moments(q, cmd[CMD_UACH + 1:CMD_UACH + 4], law.cfg[mrac.N_AX_CFG:_C_ULIM], v)
+        for i in range(3):
+            law.state[_S_MEM + 2 * i + 1] = v[i]
+
+
 @njit(cache=True)
 def attitude_tick(law, x, cmd, out):
     """out = [U1, U2, U3, U4] from the three axis controller networks."""
@@ -97,6 +124,7 @@ def attitude_tick(law, x, cmd, out):
     n_w = n_h * n_in + n_h + n_out * n_h + n_out
     q, v, m = w[0:4], w[4:7], w[7:10]
     mrac.measured_quaternion(x, q)
+    unwind(law, q, cmd, v)
     u_lim = cfg[_C_ULIM]
     for i in range(3):
         c = _C_NETS + i * n_rng
@@ -140,12 +168,13 @@ def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
                     work_size=10, icfg=(n_in, n_h, ctrl[0].W2.shape[0]))
 
 
-#: the tuned RNN-STR laws' allocation: eq. 18, measured (docs/paper-map.md, "A known limit").
-#: With the prioritising one the tuned nnmrac-offline saturates a rotor in 99 % of the helical
-#: flight (22.7 cm) unless nnmrac.HOLD_TEACHER is on, and with it the helical costs
-#: 0.27 -> 0.42 cm; with eq. 18 the nominal flights stay (0.277 cm) and the raw steps still
-#: limit-cycle (not solved here).
-PRIORITISED = False
+#: the tuned RNN-STR laws' allocation: the prioritising one (docs/neural-tuned.md, "Wind and
+#: saturation"), with u(k-1) = the axis moment the rotors made when it limited (:func:`unwind`).
+#: Without that anti-windup the tuned nnmrac-offline saturated a rotor in 98 % of the helical
+#: flight (25 cm: the yaw network asking 2-3 N m the allocation gives last); with eq. 18
+#: (shipped until 2026-12-20) the 5 m/s wind + moderate turbulence failed 4/5 (online) and 5/5
+#: (offline) seeds of the quick bench.
+PRIORITISED = True
 
 
 def period(networks) -> float:
@@ -165,7 +194,9 @@ def build_tuned(params, dt, x0, networks=None) -> Law:
 
 # the tuned profile: the same tick; networks trained at the tuned attitude rate (200 Hz) to
 # follow the tuned attitude model (40 rad/s, zeta 0.9): learning/training_configs.py, weights/tuned
-ATTITUDE_TUNED = LawSpec("rnnstr-att", 12, OUT_MOMENTS, build_tuned, attitude_tick,
+ATTITUDE_TUNED = LawSpec("rnnstr-att", 12,
+                         OUT_MOMENTS_PRIORITISED if PRIORITISED else OUT_MOMENTS,
+                         build_tuned, attitude_tick,
                          ATTITUDE.log_names, mrac.log_reference,
                          "RNN-STR attitude, tuned: networks at 200 Hz following a 40 rad/s "
                          "model", neural=True, period=period)
@@ -215,6 +246,7 @@ def attitude_tick_online(law, x, cmd, out):
     q = law.work[0:4]
     mrac.measured_quaternion(x, q)
     err = law.work[10:11]
+    unwind(law, q, cmd, law.work[4:7])  # u(k-1) as made (tuned, prioritising allocation)
     # tuned (prioritising allocation): no step either when the allocation limited u(k-1)
     held = (law.output == OUT_MOMENTS_PRIORITISED and cmd.shape[0] >= CMD_WIDTH
             and cmd[CMD_LIMITED] != 0.0)
@@ -309,7 +341,8 @@ ATTITUDE_ONLINE = LawSpec(
 
 # the tuned profile: the same tick; the tuned networks, reference model and gain k1
 ATTITUDE_ONLINE_TUNED = LawSpec(
-    "rnnstr-att-online", 13, OUT_MOMENTS, build_online_tuned, attitude_tick_online,
+    "rnnstr-att-online", 13, OUT_MOMENTS_PRIORITISED if PRIORITISED else OUT_MOMENTS,
+    build_online_tuned, attitude_tick_online,
     ONLINE_LOG_NAMES, log_online,
     "RNN-STR attitude, tuned, controller networks updated online past the 0.0005 dead zone",
     neural=True, period=period, robust=set_robust_online)

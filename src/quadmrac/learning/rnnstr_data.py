@@ -54,7 +54,9 @@ class RnnstrConfig:
     +-``ref_range``, a share ``ref_p_extreme`` of full swings, :func:`random_reference`) or
     "multiscale" (:func:`multiscale_reference`: steps of log-uniform size from
     ``ref_small`` to ``ref_step``, levels reflected into +-``ref_range``, a share
-    ``ref_p_jump`` of fresh uniform levels), held ``ref_hold`` s;
+    ``ref_p_jump`` of fresh uniform levels; with ``ref_p_toward`` > 0 each step goes toward a
+    target level on alternate sides with that probability, so that the walk sweeps both signs
+    of the range), held ``ref_hold`` s;
     ``n_ctrl`` controller-training samples."""
 
     name: str = "paper"
@@ -75,6 +77,7 @@ class RnnstrConfig:
     ref_p_extreme: float = REF_P_EXTREME
     ref_step: float = 0.0
     ref_p_jump: float = 0.0
+    ref_p_toward: float = 0.0
     n_ctrl: int = 4000
 
 
@@ -82,11 +85,19 @@ PAPER = RnnstrConfig()
 
 
 def multiscale_reference(n: int, rng, amplitude: float, small: float, big: float, hold,
-                         h: float, p_jump: float = 0.0) -> np.ndarray:
+                         h: float, p_jump: float = 0.0, p_toward: float = 0.0) -> np.ndarray:
     """Piecewise-constant r (n,) of the amplitudes a flight's attitude command really has:
     each new level is the previous one plus a step of random sign and log-uniform size in
     [small, big] (reflected into +-amplitude), or with probability ``p_jump`` a fresh
-    uniform level in +-amplitude; each held a whole number of samples in hold (s)."""
+    uniform level in +-amplitude; each held a whole number of samples in hold (s).
+
+    With ``p_toward`` = 0 the sign is a fair coin: an unbiased random walk from 0, which over
+    a few hundred steps makes one excursion to one side (the tuned networks of before
+    2026-12-20 were trained on q1 in [-0.23, 0.02], q2 in [-0.08, 0.45], q3 in [-0.42, 0.03]).
+    With ``p_toward`` > 0 each step goes toward a target level with probability ``p_toward``;
+    the targets lie on alternate sides, their sizes uniform in [amplitude / 2, amplitude] (a
+    step that would pass one draws the next first), so the walk sweeps the range back and
+    forth, both signs alike, with the same small steps."""
     g = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     lo = max(1, int(round(hold[0] / h)))
     hi = max(lo, int(round(hold[1] / h)))
@@ -94,12 +105,22 @@ def multiscale_reference(n: int, rng, amplitude: float, small: float, big: float
     k = 0
     level = 0.0
     la, ls = np.log(big), np.log(small)
+    side = (1.0 if g.uniform() < 0.5 else -1.0) if p_toward > 0.0 else 0.0
+    target = side * g.uniform(0.5 * amplitude, amplitude) if p_toward > 0.0 else 0.0
     while k < n:
         m = int(g.integers(lo, hi + 1))
         if g.uniform() < p_jump:
             level = g.uniform(-amplitude, amplitude)
         else:
-            step = np.exp(g.uniform(ls, la)) * (1.0 if g.uniform() < 0.5 else -1.0)
+            size = np.exp(g.uniform(ls, la))
+            if p_toward > 0.0:
+                if abs(target - level) <= size:  # reached: the next target on the other side
+                    side = -side
+                    target = side * g.uniform(0.5 * amplitude, amplitude)
+                toward = 1.0 if target > level else -1.0
+                step = size * (toward if g.uniform() < p_toward else -toward)
+            else:
+                step = size * (1.0 if g.uniform() < 0.5 else -1.0)
             level = level + step
             if level > amplitude:
                 level = 2.0 * amplitude - level
@@ -114,7 +135,7 @@ def training_reference(n: int, rng, cfg: RnnstrConfig = PAPER, extreme: bool = T
     """The controller-training (``extreme``) or test reference sequence of a profile."""
     if cfg.ref_kind == "multiscale":
         return multiscale_reference(n, rng, cfg.ref_range, cfg.ref_small, cfg.ref_step,
-                                    cfg.ref_hold, cfg.h, cfg.ref_p_jump)
+                                    cfg.ref_hold, cfg.h, cfg.ref_p_jump, cfg.ref_p_toward)
     return random_reference(n, rng, cfg.ref_range, cfg.ref_hold, cfg.h,
                             p_extreme=cfg.ref_p_extreme if extreme else 0.0)
 

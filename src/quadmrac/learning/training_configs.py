@@ -24,7 +24,7 @@ TUNED = RnnstrConfig(
     exc_kp=10.0, exc_r=0.6, exc_r_hold=(0.05, 0.5), exc_dither=0.6, exc_dither_hold=(1, 5),
     exc_guard=0.65, n_plant=5000,
     ref_kind="multiscale", ref_range=0.55, ref_small=0.002, ref_step=0.06, ref_hold=(0.01, 0.15),
-    ref_p_jump=0.0, n_ctrl=4000)
+    ref_p_jump=0.0, ref_p_toward=0.8, n_ctrl=4000)
 
 ATTITUDE = dict(zip(PROFILES, (PAPER, TUNED)))
 
