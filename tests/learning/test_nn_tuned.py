@@ -190,7 +190,8 @@ def test_tuned_training_reproduces_the_shipped_networks():
 @pytest.mark.slow
 @pytest.mark.xfail(reason="not reproducible across BLAS kernels: retrained on OpenBLAS's "
                    "Haswell kernel (2026-12-19) the tuned q2 attitude networks land in another "
-                   "minimum, test RMSE 2.5e-3 against the shipped 4.8e-4 (docs/neural-tuned.md)",
+                   "minimum, test RMSE 2.5e-3 against the shipped 4.8e-4 (docs/neural-tuned.md); "
+                   "the networks shipped since 2026-12-20 were trained on this machine (XPASS here)",
                    strict=False)
 def test_tuned_attitude_training_reproduces_the_shipped_quality():
     from quadmrac.control.networks import load_ffnn
