@@ -95,3 +95,35 @@ def test_paper_law_never_unwinds():
     mem[1::2] = [0.5, -0.7, 1.0]
     rnnstr.unwind(law, np.array([1.0, 0, 0, 0]), cmd, np.empty(3))
     np.testing.assert_array_equal(mem[1::2], [0.5, -0.7, 1.0])
+
+
+def test_rate_coefficients_give_the_previous_output_of_eq27_exactly():
+    h = TUNED.h
+    coef = rnnstr.rate_coefficients(P, h)
+    g = np.random.default_rng(7)
+    for axis in range(3):
+        ad, bd = D.plant_discrete(axis, P, h)
+        xs = [np.array([0.1, -0.3])]
+        us = g.uniform(-2, 2, 50)
+        for u in us:
+            xs.append(ad @ xs[-1] + bd * u)
+        a, b, c = coef[axis]
+        for k in range(1, 51):
+            got = a * xs[k][0] + b * xs[k][1] + c * us[k - 1]
+            assert got == pytest.approx(xs[k - 1][0], abs=1e-12)
+
+
+def test_gyro_input_only_in_the_tuned_law():
+    tuned_law, paper_law = _law(True), _law(False)
+    assert tuned_law.cfg[rnnstr._C_RATE] == 1.0 and rnnstr.GYRO_RATE
+    np.testing.assert_array_equal(paper_law.cfg[rnnstr._C_RATE:rnnstr._C_NETS], 0.0)
+    np.testing.assert_allclose(tuned_law.cfg[rnnstr._C_RATE + 1:rnnstr._C_NETS],
+                               rnnstr.rate_coefficients(P, TUNED.h).ravel(), rtol=0, atol=0)
+    q = np.array([0.97, 0.1, -0.05, -0.2])
+    qdot = np.array([0.3, -0.1, 0.2])
+    for law in (tuned_law, paper_law):
+        law.state[rnnstr._S_MEM:rnnstr._S_MEM + 6] = [0.09, 0.5, -0.04, -0.3, -0.21, 0.1]
+    a, b, c = rnnstr.rate_coefficients(P, TUNED.h)[1]
+    assert rnnstr.previous_output(tuned_law.cfg, tuned_law.state, q, qdot, 1) == pytest.approx(
+        a * -0.05 + b * -0.1 + c * -0.3, rel=1e-14)
+    assert rnnstr.previous_output(paper_law.cfg, paper_law.state, q, qdot, 1) == -0.04

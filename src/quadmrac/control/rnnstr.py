@@ -83,7 +83,8 @@ def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev
 
 # ----- the law (contract: control/law.py) --------------------------------------------------
 _C_ULIM = mrac.N_AX_CFG + 21  # after the nominal parameters (N_PARAMS = 21)
-_C_NETS = _C_ULIM + 1
+_C_RATE = _C_ULIM + 1  # [on, (a, b, c) per axis]: y(k-1) from the gyro (rate_coefficients)
+_C_NETS = _C_RATE + 10
 _S_REF = mrac.N_AX_STATE
 _S_MEM = _S_REF + 3
 _S_NETS = _S_MEM + 6
@@ -115,6 +116,30 @@ def unwind(law, q, cmd, v):
             law.state[_S_MEM + 2 * i + 1] = v[i]
 
 
+def rate_coefficients(params, h: float) -> np.ndarray:
+    """(a, b, c) per axis (3, 3) with y(k-1) = a y(k) + b y'(k) + c u(k-1) exactly for eq. 27
+    discretised at h (a ZOH input u(k-1) over the last period): the first row of
+    Ad^-1 ([y, y'](k) - Bd u(k-1)). The tuned law's y(k-1) input from the gyro."""
+    from ..learning.rnnstr_data import plant_discrete  # lazy: rnnstr_data imports this module
+
+    out = np.empty((3, 3))
+    for i in range(3):
+        ad, bd = plant_discrete(i, params, h)
+        inv = np.linalg.inv(ad)
+        out[i] = [inv[0, 0], inv[0, 1], -(inv @ bd)[0]]
+    return out
+
+
+@njit(cache=True, inline="always")
+def previous_output(cfg, st, q, qdot, i):
+    """The network's y(k-1) input of axis i: the last tick's q_i, or (tuned, ``GYRO_RATE``)
+    from this tick's q_i, its rate from the gyro and u(k-1) (:func:`rate_coefficients`)."""
+    if cfg[_C_RATE] == 0.0:
+        return st[_S_MEM + 2 * i]
+    c = _C_RATE + 1 + 3 * i
+    return cfg[c] * q[1 + i] + cfg[c + 1] * qdot[i] + cfg[c + 2] * st[_S_MEM + 2 * i + 1]
+
+
 @njit(cache=True)
 def attitude_tick(law, x, cmd, out):
     """out = [U1, U2, U3, U4] from the three axis controller networks."""
@@ -125,6 +150,7 @@ def attitude_tick(law, x, cmd, out):
     q, v, m = w[0:4], w[4:7], w[7:10]
     mrac.measured_quaternion(x, q)
     unwind(law, q, cmd, v)
+    mrac.quaternion_vector_rate(q, x, m)  # m: scratch until the moments below
     u_lim = cfg[_C_ULIM]
     for i in range(3):
         c = _C_NETS + i * n_rng
@@ -133,8 +159,8 @@ def attitude_tick(law, x, cmd, out):
         W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
         y, r = q[1 + i], cmd[CMD_QD + 1 + i]
         mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
-        v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, mem[0], mem[1],
-                           u_lim)
+        v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y,
+                           previous_output(cfg, st, q, m, i), mem[1], u_lim)
         mem[0] = y
         mem[1] = v[i]
         si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
@@ -158,7 +184,11 @@ def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
         level = tuned.level_cfg(params, dt, "attitude")
     else:
         level = mrac.level_cfg(params, dt, "attitude")
-    cfg = [level, [float(networks["attitude_u_limit"])]]
+    rate = np.zeros(10)
+    if tuned_profile and GYRO_RATE:
+        rate[0] = 1.0
+        rate[1:] = rate_coefficients(params, float(networks["attitude_sample_time"])).ravel()
+    cfg = [level, [float(networks["attitude_u_limit"])], rate]
     cfg += [np.concatenate([c.x_min, c.x_max, c.y_min, c.y_max]) for c in ctrl]
     state = [mrac.level_state(mrac.axis_initial_state, q[1:4]), mem]
     state += [np.concatenate([c.W1.ravel(), c.b1, c.W2.ravel(), c.b2]) for c in ctrl]
@@ -175,6 +205,10 @@ def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
 #: (shipped until 2026-12-20) the 5 m/s wind + moderate turbulence failed 4/5 (online) and 5/5
 #: (offline) seeds of the quick bench.
 PRIORITISED = True
+
+#: the tuned law's y(k-1) input from the gyro (:func:`previous_output`) instead of the last
+#: tick's measured attitude; the paper law keeps the paper's inputs.
+GYRO_RATE = True
 
 
 def period(networks) -> float:
@@ -247,6 +281,7 @@ def attitude_tick_online(law, x, cmd, out):
     mrac.measured_quaternion(x, q)
     err = law.work[10:11]
     unwind(law, q, cmd, law.work[4:7])  # u(k-1) as made (tuned, prioritising allocation)
+    mrac.quaternion_vector_rate(q, x, law.work[7:10])
     # tuned (prioritising allocation): no step either when the allocation limited u(k-1)
     held = (law.output == OUT_MOMENTS_PRIORITISED and cmd.shape[0] >= CMD_WIDTH
             and cmd[CMD_LIMITED] != 0.0)
@@ -276,7 +311,7 @@ def attitude_tick_online(law, x, cmd, out):
         mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
         st[s_on + 4 * i] = cmd[CMD_QD + 1 + i]
         st[s_on + 4 * i + 1] = q[1 + i]
-        st[s_on + 4 * i + 2] = mem[0]
+        st[s_on + 4 * i + 2] = previous_output(cfg, st, q, law.work[7:10], i)
         st[s_on + 4 * i + 3] = mem[1]
     st[s_on + 12] = 1.0
     attitude_tick(law, x, cmd, out)
