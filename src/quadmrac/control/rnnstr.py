@@ -17,9 +17,14 @@ the body moments are J G(q)^-1 J^-1 V as for the other attitude laws, and the eq
 reference model runs beside it for the model-following log. The output limit is a clip, in
 training and flight alike.
 
+The tuned profile (``ATTITUDE_TUNED``, ``ATTITUDE_ONLINE_TUNED``; docs/neural-tuned.md, "Wind
+and saturation") flies behind the prioritising allocation with u(k-1) = the moment the rotors
+made when it limited (:func:`unwind`), and takes y(k-1) from the gyro (:func:`previous_output`,
+exact for eq. 27) instead of the last tick's attitude measurement.
+
 Layout. cfg: three MRAC-layout axis configurations (the reference model at the law's period),
-the nominal parameters, [u_lim], per axis the input and target ranges (x_min, x_max, y_min,
-y_max). icfg: [n_in, n_hidden, n_out]. state: three axis states, the reference-model outputs
+the nominal parameters, [u_lim], [gyro on, (a, b, c) per axis] (``_C_RATE``, zeros but in
+the tuned law), per axis the input and target ranges (x_min, x_max, y_min, y_max). icfg: [n_in, n_hidden, n_out]. state: three axis states, the reference-model outputs
 at the last tick (3), the memories [y(k-1), u(k-1)] per axis (6), per axis the weights W1, b1,
 W2, b2. work: q (4), v (3), moments (3).
 
