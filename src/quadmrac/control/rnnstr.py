@@ -17,9 +17,14 @@ the body moments are J G(q)^-1 J^-1 V as for the other attitude laws, and the eq
 reference model runs beside it for the model-following log. The output limit is a clip, in
 training and flight alike.
 
+The tuned profile (``ATTITUDE_TUNED``, ``ATTITUDE_ONLINE_TUNED``; docs/neural-tuned.md, "Wind
+and saturation") flies behind the prioritising allocation with u(k-1) = the moment the rotors
+made when it limited (:func:`unwind`), and takes y(k-1) from the gyro (:func:`previous_output`,
+exact for eq. 27) instead of the last tick's attitude measurement.
+
 Layout. cfg: three MRAC-layout axis configurations (the reference model at the law's period),
-the nominal parameters, [u_lim], per axis the input and target ranges (x_min, x_max, y_min,
-y_max). icfg: [n_in, n_hidden, n_out]. state: three axis states, the reference-model outputs
+the nominal parameters, [u_lim], [gyro on, (a, b, c) per axis] (``_C_RATE``, zeros but in
+the tuned law), per axis the input and target ranges (x_min, x_max, y_min, y_max). icfg: [n_in, n_hidden, n_out]. state: three axis states, the reference-model outputs
 at the last tick (3), the memories [y(k-1), u(k-1)] per axis (6), per axis the weights W1, b1,
 W2, b2. work: q (4), v (3), moments (3).
 
@@ -40,7 +45,8 @@ from .networks import ffnn_forward_one, ffnn_online_update_one, flat_ranges, fla
 from . import mrac, robust
 from .nnmrac import max_grad_norm2
 from .conversion import body_moments
-from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_WIDTH, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
+from ..model.params import P_JXX, P_JYY, P_JZZ
+from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_UACH, CMD_WIDTH, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
                   Law, LawSpec, make_law)
 
 H = 0.05  # sample time [s] (section III-D)
@@ -82,10 +88,61 @@ def rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, y_prev, u_prev
 
 # ----- the law (contract: control/law.py) --------------------------------------------------
 _C_ULIM = mrac.N_AX_CFG + 21  # after the nominal parameters (N_PARAMS = 21)
-_C_NETS = _C_ULIM + 1
+_C_RATE = _C_ULIM + 1  # [on, (a, b, c) per axis]: y(k-1) from the gyro (rate_coefficients)
+_C_NETS = _C_RATE + 10
 _S_REF = mrac.N_AX_STATE
 _S_MEM = _S_REF + 3
 _S_NETS = _S_MEM + 6
+
+
+@njit(cache=True, inline="always")
+def axis_moments(q, u, p, out):
+    """The axis moments V = J G(q) J^-1 U of body moments U: the inverse of
+    :func:`~quadmrac.control.conversion.body_moments` (G = q0 I + [q_v]x)."""
+    jx, jy, jz = p[P_JXX], p[P_JYY], p[P_JZZ]
+    w0, w1, w2 = u[0] / jx, u[1] / jy, u[2] / jz
+    q0, a, b, c = q[0], q[1], q[2], q[3]
+    out[0] = jx * (q0 * w0 + b * w2 - c * w1)
+    out[1] = jy * (q0 * w1 + c * w0 - a * w2)
+    out[2] = jz * (q0 * w2 + a * w1 - b * w0)
+    return out
+
+
+@njit(cache=True, inline="always")
+def unwind(law, q, cmd, v):
+    """Anti-windup of the tuned law behind the prioritising allocation: when the last
+    allocation could not make the demand, u(k-1) (the networks' input, as eq. 27's plant
+    saw it) becomes the axis moment the rotors made (``CMD_UACH`` through
+    :func:`axis_moments`), not the one asked for. ``v`` (3,) scratch. No-op otherwise."""
+    if (law.output == OUT_MOMENTS_PRIORITISED and cmd.shape[0] >= CMD_WIDTH
+            and cmd[CMD_LIMITED] != 0.0):
+        axis_moments(q, cmd[CMD_UACH + 1:CMD_UACH + 4], law.cfg[mrac.N_AX_CFG:_C_ULIM], v)
+        for i in range(3):
+            law.state[_S_MEM + 2 * i + 1] = v[i]
+
+
+def rate_coefficients(params, h: float) -> np.ndarray:
+    """(a, b, c) per axis (3, 3) with y(k-1) = a y(k) + b y'(k) + c u(k-1) exactly for eq. 27
+    discretised at h (a ZOH input u(k-1) over the last period): the first row of
+    Ad^-1 ([y, y'](k) - Bd u(k-1)). The tuned law's y(k-1) input from the gyro."""
+    from ..learning.rnnstr_data import plant_discrete  # lazy: rnnstr_data imports this module
+
+    out = np.empty((3, 3))
+    for i in range(3):
+        ad, bd = plant_discrete(i, params, h)
+        inv = np.linalg.inv(ad)
+        out[i] = [inv[0, 0], inv[0, 1], -(inv @ bd)[0]]
+    return out
+
+
+@njit(cache=True, inline="always")
+def previous_output(cfg, st, q, qdot, i):
+    """The network's y(k-1) input of axis i: the last tick's q_i, or (tuned, ``GYRO_RATE``)
+    from this tick's q_i, its rate from the gyro and u(k-1) (:func:`rate_coefficients`)."""
+    if cfg[_C_RATE] == 0.0:
+        return st[_S_MEM + 2 * i]
+    c = _C_RATE + 1 + 3 * i
+    return cfg[c] * q[1 + i] + cfg[c + 1] * qdot[i] + cfg[c + 2] * st[_S_MEM + 2 * i + 1]
 
 
 @njit(cache=True)
@@ -97,6 +154,8 @@ def attitude_tick(law, x, cmd, out):
     n_w = n_h * n_in + n_h + n_out * n_h + n_out
     q, v, m = w[0:4], w[4:7], w[7:10]
     mrac.measured_quaternion(x, q)
+    unwind(law, q, cmd, v)
+    mrac.quaternion_vector_rate(q, x, m)  # m: scratch until the moments below
     u_lim = cfg[_C_ULIM]
     for i in range(3):
         c = _C_NETS + i * n_rng
@@ -105,8 +164,8 @@ def attitude_tick(law, x, cmd, out):
         W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
         y, r = q[1 + i], cmd[CMD_QD + 1 + i]
         mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
-        v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, mem[0], mem[1],
-                           u_lim)
+        v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y,
+                           previous_output(cfg, st, q, m, i), mem[1], u_lim)
         mem[0] = y
         mem[1] = v[i]
         si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
@@ -130,7 +189,11 @@ def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
         level = tuned.level_cfg(params, dt, "attitude")
     else:
         level = mrac.level_cfg(params, dt, "attitude")
-    cfg = [level, [float(networks["attitude_u_limit"])]]
+    rate = np.zeros(10)
+    if tuned_profile and GYRO_RATE:
+        rate[0] = 1.0
+        rate[1:] = rate_coefficients(params, float(networks["attitude_sample_time"])).ravel()
+    cfg = [level, [float(networks["attitude_u_limit"])], rate]
     cfg += [np.concatenate([c.x_min, c.x_max, c.y_min, c.y_max]) for c in ctrl]
     state = [mrac.level_state(mrac.axis_initial_state, q[1:4]), mem]
     state += [np.concatenate([c.W1.ravel(), c.b1, c.W2.ravel(), c.b2]) for c in ctrl]
@@ -140,12 +203,17 @@ def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
                     work_size=10, icfg=(n_in, n_h, ctrl[0].W2.shape[0]))
 
 
-#: the tuned RNN-STR laws' allocation: eq. 18, measured (docs/paper-map.md, "A known limit").
-#: With the prioritising one the tuned nnmrac-offline saturates a rotor in 99 % of the helical
-#: flight (22.7 cm) unless nnmrac.HOLD_TEACHER is on, and with it the helical costs
-#: 0.27 -> 0.42 cm; with eq. 18 the nominal flights stay (0.277 cm) and the raw steps still
-#: limit-cycle (not solved here).
-PRIORITISED = False
+#: the tuned RNN-STR laws' allocation: the prioritising one (docs/neural-tuned.md, "Wind and
+#: saturation"), with u(k-1) = the axis moment the rotors made when it limited (:func:`unwind`).
+#: Without that anti-windup the tuned nnmrac-offline saturated a rotor in 98 % of the helical
+#: flight (25 cm: the yaw network asking 2-3 N m the allocation gives last); with eq. 18
+#: (shipped until 2026-12-20) the 5 m/s wind + moderate turbulence failed 4/5 (online) and 5/5
+#: (offline) seeds of the quick bench.
+PRIORITISED = True
+
+#: the tuned law's y(k-1) input from the gyro (:func:`previous_output`) instead of the last
+#: tick's measured attitude; the paper law keeps the paper's inputs.
+GYRO_RATE = True
 
 
 def period(networks) -> float:
@@ -165,7 +233,9 @@ def build_tuned(params, dt, x0, networks=None) -> Law:
 
 # the tuned profile: the same tick; networks trained at the tuned attitude rate (200 Hz) to
 # follow the tuned attitude model (40 rad/s, zeta 0.9): learning/training_configs.py, weights/tuned
-ATTITUDE_TUNED = LawSpec("rnnstr-att", 12, OUT_MOMENTS, build_tuned, attitude_tick,
+ATTITUDE_TUNED = LawSpec("rnnstr-att", 12,
+                         OUT_MOMENTS_PRIORITISED if PRIORITISED else OUT_MOMENTS,
+                         build_tuned, attitude_tick,
                          ATTITUDE.log_names, mrac.log_reference,
                          "RNN-STR attitude, tuned: networks at 200 Hz following a 40 rad/s "
                          "model", neural=True, period=period)
@@ -215,6 +285,8 @@ def attitude_tick_online(law, x, cmd, out):
     q = law.work[0:4]
     mrac.measured_quaternion(x, q)
     err = law.work[10:11]
+    unwind(law, q, cmd, law.work[4:7])  # u(k-1) as made (tuned, prioritising allocation)
+    mrac.quaternion_vector_rate(q, x, law.work[7:10])
     # tuned (prioritising allocation): no step either when the allocation limited u(k-1)
     held = (law.output == OUT_MOMENTS_PRIORITISED and cmd.shape[0] >= CMD_WIDTH
             and cmd[CMD_LIMITED] != 0.0)
@@ -244,7 +316,7 @@ def attitude_tick_online(law, x, cmd, out):
         mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
         st[s_on + 4 * i] = cmd[CMD_QD + 1 + i]
         st[s_on + 4 * i + 1] = q[1 + i]
-        st[s_on + 4 * i + 2] = mem[0]
+        st[s_on + 4 * i + 2] = previous_output(cfg, st, q, law.work[7:10], i)
         st[s_on + 4 * i + 3] = mem[1]
     st[s_on + 12] = 1.0
     attitude_tick(law, x, cmd, out)
@@ -309,7 +381,8 @@ ATTITUDE_ONLINE = LawSpec(
 
 # the tuned profile: the same tick; the tuned networks, reference model and gain k1
 ATTITUDE_ONLINE_TUNED = LawSpec(
-    "rnnstr-att-online", 13, OUT_MOMENTS, build_online_tuned, attitude_tick_online,
+    "rnnstr-att-online", 13, OUT_MOMENTS_PRIORITISED if PRIORITISED else OUT_MOMENTS,
+    build_online_tuned, attitude_tick_online,
     ONLINE_LOG_NAMES, log_online,
     "RNN-STR attitude, tuned, controller networks updated online past the 0.0005 dead zone",
     neural=True, period=period, robust=set_robust_online)
