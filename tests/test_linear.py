@@ -325,21 +325,32 @@ start = [0.0, 0.0, 10.0]
 """
 
 
-@pytest.mark.parametrize("profile, tol", [("paper", 4e-4), ("tuned", 1.3e-3)])
+@pytest.mark.parametrize("profile, tol", [("paper", 4e-4), ("tuned", 6e-4)])
 def test_linear_cascade_predicts_the_flown_lqr_step(tmp_path, profile, tol):
-    """The nonlinear, sampled LQR stack flies a 5 cm step as the linear cascade predicts:
-    x / x_d = k1 T_att P_x / (1 + (k1 + k2 s) T_att P_x) (the law's derivative acts on v)."""
+    """The nonlinear, sampled LQR stack flies a 5 cm step as the linear cascade predicts.
+    Paper: x / x_d = k1 T_att P_x / (1 + (k1 + k2 s) T_att P_x) (the law's derivative acts on
+    v). Tuned: the laws see the step through the reference prefilter (control/prefilter.py;
+    linear for 5 cm: F = wn^2 / (s + wn)^2, wn = 2 k) and feed its velocity and acceleration
+    forward with the channel's own m s^2 + C s: x / x_d = F (k1 + k2 s + m s^2 + C s) T_att P_x
+    / (1 + (k1 + k2 s) T_att P_x)."""
     from quadmrac import load_scenario, simulate
+    from quadmrac.control import tuned
 
     (tmp_path / "step.toml").write_text(STEP_TOML)
     log = simulate(load_scenario(str(tmp_path / "step.toml")), "lqr", profile=profile)
     t, x = np.asarray(log.t), np.asarray(log.state)[:, 0]
     k1, k2 = linear.gains(P, profile, "x")
     plant = linear.attitude_closed_loop(P, profile, "q2") * linear.channel_plant(P, "x")
-    cl = ct.feedback(k1 * plant, 1 + ct.tf([k2, 0], [k1]))  # k1 P / (1 + (k1 + k2 s) P)
+    s = ct.tf("s")
+    if profile == "paper":
+        cl = ct.feedback(k1 * plant, 1 + ct.tf([k2, 0], [k1]))  # k1 P / (1 + (k1 + k2 s) P)
+    else:
+        wn = 2.0 * tuned.PREFILTER_GAIN
+        prefilter = ct.tf([wn ** 2], [1.0, 2.0 * wn, wn ** 2])
+        cl = ct.feedback(plant, k1 + k2 * s) * (k1 + k2 * s + P.m * s * s + P.Cdx * s) * prefilter
     _, y = ct.step_response(cl, t[t >= 1.0] - 1.0)
     err = np.max(np.abs(x[t >= 1.0] - 0.05 * y))
-    assert err < tol  # paper 0.18 mm, tuned 0.65 mm (the holds) of 50 mm
+    assert err < tol  # paper 0.18 mm, tuned 0.34 mm of 50 mm
     if profile == "paper":  # the lightly damped dominant pair: 18 % overshoot, flown and linear
         assert x.max() == pytest.approx(0.05 * y.max(), abs=2e-4) and x.max() > 0.058
 

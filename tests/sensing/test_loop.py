@@ -75,17 +75,15 @@ def test_a_batch_needs_the_same_sensor_timing():
         simulate_batch([a, b], SEEN, duration=0.1)
 
 
-def test_delay_buffers_are_checked_against_the_budget_and_gym_refuses_new_sensors():
+def test_delay_buffers_are_checked_against_the_budget():
     from quadmrac.budget import BudgetError
-    from quadmrac.gym.fleet import Fleet, GymConfigError
     from quadmrac.sim import prepare
 
     sc = _hover(parse({"preset": "mocap", "position": {"delay_s": 1e6}}, None))
     assert prepare.sensing_bytes(sc) > 8 * 1e6 / 0.005 * 16  # one ring row per filter period
     with pytest.raises(BudgetError, match="sensors"):
         prepare.prepare(sc, "lqr", 1.0, None, "tuned")
-    with pytest.raises(GymConfigError, match=r"\[sensors\] preset"):
-        Fleet(1, _hover(parse({"preset": "mocap"}, None)))
+    # (the gym flies these sensors too since issue 18: tests/gym/test_gym_sensors.py)
 
 
 def test_campaign_varies_the_preset_by_name():

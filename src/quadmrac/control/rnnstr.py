@@ -40,12 +40,13 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from scipy.linalg import expm
 
 from .networks import ffnn_forward_one, ffnn_online_update_one, flat_ranges, flat_weights
 from . import mrac, robust
 from .nnmrac import max_grad_norm2
 from .conversion import body_moments
-from ..model.params import P_JXX, P_JYY, P_JZZ
+from ..model.params import P_JXX, P_JYY, P_JZZ, QuadrotorParams
 from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_UACH, CMD_WIDTH, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
                   Law, LawSpec, make_law)
 
@@ -121,12 +122,34 @@ def unwind(law, q, cmd, v):
             law.state[_S_MEM + 2 * i + 1] = v[i]
 
 
+def axis_constants(axis: int, params: QuadrotorParams) -> tuple[float, float]:
+    """(J, Ca) of axis 0, 1, 2 (q1, q2, q3): (Jxx, Cap), (Jyy, Caq), (Jzz, Car)."""
+    if axis not in (0, 1, 2):
+        raise ValueError(f"axis must be 0, 1 or 2 (q1, q2, q3), got {axis!r}")
+    return ((params.Jxx, params.Cap), (params.Jyy, params.Caq), (params.Jzz, params.Car))[axis]
+
+
+def plant_discrete(axis: int, params: QuadrotorParams,
+                   h: float = H) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad (2, 2), Bd (2,)) of eq. 27 for ``axis``, state [q, q'], exact ZOH at h.
+
+    x(k+1) = Ad x(k) + Bd V(k), from ``expm`` of the augmented matrix [[A, B], [0, 0]] h.
+    """
+    if not h > 0:
+        raise ValueError(f"sample time must be > 0, got {h!r}")
+    J, ca = axis_constants(axis, params)
+    m = np.zeros((3, 3))
+    m[0, 1] = 1.0
+    m[1, 1] = -ca / J
+    m[1, 2] = 0.5 / J
+    e = expm(m * h)
+    return np.ascontiguousarray(e[:2, :2]), e[:2, 2].copy()
+
+
 def rate_coefficients(params, h: float) -> np.ndarray:
     """(a, b, c) per axis (3, 3) with y(k-1) = a y(k) + b y'(k) + c u(k-1) exactly for eq. 27
     discretised at h (a ZOH input u(k-1) over the last period): the first row of
     Ad^-1 ([y, y'](k) - Bd u(k-1)). The tuned law's y(k-1) input from the gyro."""
-    from ..learning.rnnstr_data import plant_discrete  # lazy: rnnstr_data imports this module
-
     out = np.empty((3, 3))
     for i in range(3):
         ad, bd = plant_discrete(i, params, h)

@@ -19,10 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.linalg import expm
 
 from ..control.reference import ATTITUDE_MODEL, ReferenceModel
-from ..control.rnnstr import H, U_LIM, rnnstr_step_into
+from ..control.rnnstr import H, U_LIM, axis_constants, plant_discrete, rnnstr_step_into
 from ..model.params import QuadrotorParams
 from ..control.networks import FFNN, ffnn_forward_one
 
@@ -143,30 +142,6 @@ def training_reference(n: int, rng, cfg: RnnstrConfig = PAPER, extreme: bool = T
 # --------------------------------------------------------------------------------------------
 # Plant and reference model
 # --------------------------------------------------------------------------------------------
-
-
-def axis_constants(axis: int, params: QuadrotorParams) -> tuple[float, float]:
-    """(J, Ca) of axis 0, 1, 2 (q1, q2, q3): (Jxx, Cap), (Jyy, Caq), (Jzz, Car)."""
-    if axis not in (0, 1, 2):
-        raise ValueError(f"axis must be 0, 1 or 2 (q1, q2, q3), got {axis!r}")
-    return ((params.Jxx, params.Cap), (params.Jyy, params.Caq), (params.Jzz, params.Car))[axis]
-
-
-def plant_discrete(axis: int, params: QuadrotorParams,
-                   h: float = H) -> tuple[np.ndarray, np.ndarray]:
-    """(Ad (2, 2), Bd (2,)) of eq. 27 for ``axis``, state [q, q'], exact ZOH at h.
-
-    x(k+1) = Ad x(k) + Bd V(k), from ``expm`` of the augmented matrix [[A, B], [0, 0]] h.
-    """
-    if not h > 0:
-        raise ValueError(f"sample time must be > 0, got {h!r}")
-    J, ca = axis_constants(axis, params)
-    m = np.zeros((3, 3))
-    m[0, 1] = 1.0
-    m[1, 1] = -ca / J
-    m[1, 2] = 0.5 / J
-    e = expm(m * h)
-    return np.ascontiguousarray(e[:2, :2]), e[:2, 2].copy()
 
 
 def reference_discrete(h: float = H, model: ReferenceModel = ATTITUDE_MODEL
