@@ -43,6 +43,8 @@ from ..model.params import P_G, P_JXX, P_JYY, P_JZZ, P_M, QuadrotorParams
 from ..model.plant import ground_effect_factor
 
 MIN_THRUST_FRACTION = 0.1
+# thrust_along_body keeps at least this fraction of U1 (a vehicle 84 deg or more off its q_d)
+ALONG_BODY_FLOOR = 0.1
 MAX_TILT_RAD = np.deg2rad(35.0)
 TAN_MAX_TILT = float(np.tan(MAX_TILT_RAD))
 
@@ -141,3 +143,24 @@ def body_moments(q, v, p, out):
     out[1] = jy * (q0 * w1 + b * dot - (c * w0 - a * w2))
     out[2] = jz * (q0 * w2 + c * dot - (a * w1 - b * w0))
     return out
+
+
+@njit(cache=True)
+def thrust_along_body(u1, q_d, x, f_max):
+    """The thrust-first conversion's U1 (``f_max`` > 0; else ``u1`` as it is) taken along the
+    measured body z axis: U1 (n_d . b3), n_d and b3 the third columns of R(q_d) and of the
+    state's R(q) (Lee et al. 2010's f = F . R e3), at least ``ALONG_BODY_FLOOR`` U1.
+
+    Without it U1 = |F| is the thrust for the commanded tilt whatever the vehicle's tilt: a
+    vehicle still level under a 60 deg q_d gets 2 F_z upward, the z law answers by lowering
+    F_z, the collective and with it the roll/pitch authority of the prioritising allocation
+    (max |U2| = l U1) fall, the attitude swings slower and the position law stays at its tilt
+    limits: a limit cycle between +-60 deg (issue 18, docs/paper-map.md)."""
+    if not (f_max > 0.0):
+        return u1
+    a0, a1, a2, a3 = q_d[0], q_d[1], q_d[2], q_d[3]
+    b0, b1, b2, b3 = x[6], x[7], x[8], x[9]
+    c = (4.0 * (a1 * a3 + a0 * a2) * (b1 * b3 + b0 * b2)
+         + 4.0 * (a2 * a3 - a0 * a1) * (b2 * b3 - b0 * b1)
+         + (a0 * a0 - a1 * a1 - a2 * a2 + a3 * a3) * (b0 * b0 - b1 * b1 - b2 * b2 + b3 * b3))
+    return u1 * max(c, ALONG_BODY_FLOOR)

@@ -17,7 +17,7 @@ from numba import njit
 
 from ..model.params import P_CDX, P_M
 from . import levels, mrac, prefilter
-from .conversion import body_moments, convert_thrust_first
+from .conversion import thrust_along_body, body_moments, convert_thrust_first
 from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED, REF_A, REF_J, REF_P, REF_V, REF_YAW,
                   Law, LawSpec, make_law)
 
@@ -52,6 +52,7 @@ def position_tick(law, x, ref, out):
                             pd + c_v * vd + c_a * ad + c_j * ref[REF_J + i])
     out[CMD_U1] = convert_thrust_first(uv, ref[REF_YAW], x[2], p, out[CMD_QD:CMD_QD + 4],
                                        cfg[mrac.C_TAN_TILT], cfg[mrac.C_FMAX])
+    out[CMD_U1] = thrust_along_body(out[CMD_U1], out[CMD_QD:CMD_QD + 4], x, cfg[mrac.C_FMAX])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
 

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from . import hedging, prefilter, robust
-from .conversion import TAN_MAX_TILT, body_moments, convert_thrust_first
+from .conversion import thrust_along_body, TAN_MAX_TILT, body_moments, convert_thrust_first
 from .hedging import (attitude_hedged, hedge_attitude, hedge_cfg, hedge_position,
                       position_hedged, remember)
 from .law import (CMD_QD, CMD_U1, CMD_WD, OUT_ATTITUDE, OUT_MOMENTS, OUT_MOMENTS_PRIORITISED,
@@ -258,6 +258,7 @@ def position_tick(law, x, ref, out):
         remember(st, uv, False)
     out[CMD_U1] = convert_thrust_first(uv, ref[REF_YAW], x[2], cfg[N_AX_CFG:C_SHAPE],
                                        out[CMD_QD:CMD_QD + 4], cfg[C_TAN_TILT], cfg[C_FMAX])
+    out[CMD_U1] = thrust_along_body(out[CMD_U1], out[CMD_QD:CMD_QD + 4], x, cfg[C_FMAX])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
 

@@ -48,7 +48,7 @@ from numba import njit
 from .networks import (ffnn_forward_one, ffnn_online_update_one, flat_ranges,
                                  flat_weights)
 from . import levels, mrac, prefilter, robust
-from .conversion import convert, convert_thrust_first
+from .conversion import thrust_along_body, convert, convert_thrust_first
 from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_WD, CMD_WIDTH, OUT_ATTITUDE, REF_A, REF_J, REF_P, REF_V, REF_YAW, Law, LawSpec,
                   axis_names, make_law)
 
@@ -392,6 +392,7 @@ def position_tick_tuned(law, x, ref, out):
     out[CMD_U1] = convert_thrust_first(uv, ref[REF_YAW], x[2],
                                        cfg[mrac.N_AX_CFG:mrac.N_AX_CFG + 21],
                                        out[CMD_QD:CMD_QD + 4], tan_tilt, cfg[mrac.C_FMAX])
+    out[CMD_U1] = thrust_along_body(out[CMD_U1], out[CMD_QD:CMD_QD + 4], x, cfg[mrac.C_FMAX])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
 

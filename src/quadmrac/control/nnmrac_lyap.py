@@ -51,7 +51,7 @@ from scipy.linalg import solve_continuous_lyapunov
 
 from . import levels, mrac, prefilter
 from ..model.params import P_G, P_M
-from .conversion import MIN_THRUST_FRACTION, convert_thrust_first
+from .conversion import thrust_along_body, MIN_THRUST_FRACTION, convert_thrust_first
 from .law import (CMD_LIMITED, CMD_QD, CMD_U1, CMD_WD, CMD_WIDTH, OUT_ATTITUDE, REF_A, REF_J, REF_P, REF_V, REF_YAW,
                   Law, LawSpec, make_law)
 
@@ -307,6 +307,7 @@ def tick(law, x, ref, out):
     out[CMD_U1] = convert_thrust_first(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:sh],
                                        out[CMD_QD:CMD_QD + 4], cfg[mrac.C_TAN_TILT],
                                        cfg[mrac.C_FMAX])
+    out[CMD_U1] = thrust_along_body(out[CMD_U1], out[CMD_QD:CMD_QD + 4], x, cfg[mrac.C_FMAX])
     out[CMD_WD:CMD_WD + 3] = 0.0
 
 
