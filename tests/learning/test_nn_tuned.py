@@ -32,8 +32,9 @@ FAST = dict(plant_epochs=30, init_epochs=30, max_nfev=3)
 # helical nnmrac-offline 0.00277 -> 0.00219, nnmrac-online 0.00286 -> 0.00263; main
 # nnmrac-offline 0.00287 -> 0.00289, nnmrac-online 0.00299 -> 0.00300
 MEASURED = {
-    ("helical", "mrac"): 0.00269, ("helical", "nnmrac-offline"): 0.00219,
-    ("helical", "nnmrac-online"): 0.00263,  # attitude networks online (issue 10 item 6)
+    # helical since the thrust along the measured body axis (conversion.thrust_along_body)
+    ("helical", "mrac"): 0.00279, ("helical", "nnmrac-offline"): 0.00243,
+    ("helical", "nnmrac-online"): 0.00266,  # attitude networks online (issue 10 item 6)
     ("main", "mrac"): 0.00300, ("main", "nnmrac-offline"): 0.00289,
     ("main", "nnmrac-online"): 0.00300,
 }
