@@ -13,7 +13,7 @@ hits all stacks alike). Two figures per stack, each the median over the rounds:
 
 ``--profile`` adds where the time of one plant step goes, from the best (fastest) run of each,
 since load on the shared machine only ever adds time: the whole step (best closed-loop run),
-the RK4 step alone (a compiled loop of ``plant._rk4_step_work`` as ``_fly`` calls it), the
+the RK4 step alone (a compiled loop of ``plant.rk4_step_into`` as ``_fly`` calls it), the
 controller kernels amortised over their rates (the medians of ``controller_latency.py``:
 position law every ``pos_every`` steps, attitude law and allocation every ``att_every``
 steps), and the rest of the loop (logging, divergence checks, indexing) as the remainder.
@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 import _bench
-from quadmrac.model.plant import _rk4_step_work, hover_state
+from quadmrac.model.plant import rk4_step_into, hover_state
 from quadmrac.world.scenario import load_scenario
 from quadmrac.sim.simulate import _prepare, simulate
 
@@ -46,7 +46,7 @@ def _rk4_loop(x0, w, p, dt, n, force, torque):
     xn = np.empty_like(x)
     work = np.empty((5, x.size))
     for k in range(n):
-        _rk4_step_work(x, w, p, dt, force[k], torque[k], xn, work)
+        rk4_step_into(x, w, p, dt, force[k], torque[k], xn, work)
         x[:] = xn
     return x
 

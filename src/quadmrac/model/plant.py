@@ -54,7 +54,7 @@ def hover_state(position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> np.ndarray:
 # cost most of a step (measured: docs/design-changes.md, "The plant step without Numba's
 # runtime"). Such a function must not allocate an array and must never return one (its
 # callers, compiled with the runtime, would free it twice): they write into ``out`` and return
-# nothing; _derivative and _rk4_step_work are the same with ``out`` returned, for Python.
+# nothing; _derivative and _rk4_step are the same with ``out`` returned, for Python.
 kernel = njit(cache=True, _nrt=False)
 
 
@@ -160,14 +160,9 @@ def _derivative(x, w_rotor, p, force, torque, out):
 
 @njit(cache=True)
 def _rk4_step(x, w_rotor, p, dt, force, torque, out):
-    """One RK4 step with rotor speeds, parameters and external force/torque held."""
-    return _rk4_step_work(x, w_rotor, p, dt, force, torque, out, np.empty((5, N_STATE)))
-
-
-@njit(cache=True)
-def _rk4_step_work(x, w_rotor, p, dt, force, torque, out, work):
-    """:func:`_rk4_step` with caller-provided scratch space ``work`` (5, 13): no allocation."""
-    rk4_step_into(x, w_rotor, p, dt, force, torque, out, work)
+    """One RK4 step with rotor speeds, parameters and external force/torque held (for Python:
+    allocates its scratch space and returns ``out``; compiled callers use rk4_step_into)."""
+    rk4_step_into(x, w_rotor, p, dt, force, torque, out, np.empty((5, N_STATE)))
     return out
 
 

@@ -30,7 +30,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from ..model.plant import kernel
 
 # Every compiled function of sensing/ is compiled without Numba's runtime (NRT): none of them
 # allocates, and without the runtime Numba does not reference-count the arrays they take apart
@@ -39,8 +40,9 @@ from numba import njit
 # added to one of them does not compile, which keeps them allocation-free. Rule: they return
 # scalars (or nothing), never an array: their callers, compiled with the runtime, would
 # release a reference to it that was never taken, and free the array under the flight
-# (tests/sensing/test_loop.py checks both).
-compiled = njit(cache=True, _nrt=False)
+# (tests/test_runtime_free.py and tests/sensing/test_loop.py check both). The same decorator
+# as the plant step's (model.plant.kernel).
+compiled = kernel
 
 # cfg (float)
 C_DT, C_G, C_T_IMU, C_GYR_SIG, C_ACC_SIG, C_GYR_BW, C_ACC_BW = range(7)
