@@ -133,13 +133,22 @@ def test_reproduce_and_train_name_their_options(tmp_path):
 
 
 def test_read_only_parent_is_refused(tmp_path):
-    """A read-only mount (made here if we may mount, as root in a container; else skipped)."""
+    """A read-only mount, made here if we may mount (as root in a container). Where we may
+    not, sysfs stands in: a file system that refuses new folders even to root (without
+    mount rights, as here, chmod cannot make a folder root may not write)."""
     ro = tmp_path / "ro"
     ro.mkdir()
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)],
                        capture_output=True, check=False)
     if r.returncode != 0:
-        pytest.skip("cannot mount a read-only file system here")
+        if not Path("/sys/kernel").is_dir():
+            pytest.skip("neither a read-only mount nor sysfs here")
+        target = Path("/sys/quadmrac-probe/out")
+        code, _, err = run_cli(COMMANDS["fly"] + ["--out", target])
+        line = one_error_line(err)
+        assert code == 2 and "--out" in line and "/sys" in line
+        assert not target.parent.exists()
+        return
     try:
         code, _, err = run_cli(COMMANDS["fly"] + ["--out", ro / "a" / "out"])
         line = one_error_line(err)
