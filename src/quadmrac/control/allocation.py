@@ -35,8 +35,8 @@ in :mod:`quadmrac.control.law`): the tuned profile and its zoo; the paper profil
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..model.params import P_B, P_D, P_L, P_WMAX, QuadrotorParams
 from .law import OUT_MOMENTS_PRIORITISED, OUT_ROTORS
 from ..model.plant import controls_from_rotor_speeds, rotor_speeds_from_controls

@@ -37,8 +37,8 @@ more than the rotors make, and the allocation takes it from wherever it can).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..model.params import P_G, P_JXX, P_JYY, P_JZZ, P_M, QuadrotorParams
 from ..model.plant import ground_effect_factor
 

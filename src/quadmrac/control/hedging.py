@@ -17,8 +17,8 @@ from __future__ import annotations
 
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..model.params import P_G, P_JXX, P_M
 from ..model.plant import ground_effect_factor
 from . import tuned

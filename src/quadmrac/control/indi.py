@@ -62,8 +62,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from . import se3
 from .law import (OUT_ROTORS, REF_A, REF_J, REF_P, REF_V, REF_YAW, REF_YAW_RATE, Law, LawSpec,
                   make_law)

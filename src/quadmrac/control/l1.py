@@ -66,8 +66,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from . import se3
 from .allocation import allocate_prioritised
 from .law import OUT_MOMENTS, OUT_MOMENTS_PRIORITISED, REF_A, REF_J, REF_WIDTH, Law, LawSpec, make_law

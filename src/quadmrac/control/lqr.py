@@ -13,8 +13,8 @@ the state toward the desired one.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..model.params import P_CDX, P_M
 from . import levels, mrac, prefilter
 from .conversion import thrust_along_body, body_moments, convert_thrust_first

@@ -33,8 +33,8 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from . import hedging, prefilter, robust
 from .conversion import thrust_along_body, TAN_MAX_TILT, body_moments, convert_thrust_first
 from .hedging import (attitude_hedged, hedge_attitude, hedge_cfg, hedge_position,

@@ -54,8 +54,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..io import atomic_write
 
 ARRAY_NAMES = ("x_min", "x_max", "y_min", "y_max", "W1", "b1", "W2", "b2")

@@ -43,8 +43,8 @@ logs |w - w0| (``w_dev``).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from .networks import (ffnn_forward_one, ffnn_online_update_one, flat_ranges,
                                  flat_weights)
 from . import levels, mrac, prefilter, robust

@@ -46,9 +46,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from scipy.linalg import solve_continuous_lyapunov
 
+from ..numba_cache import njit
 from . import levels, mrac, prefilter
 from ..model.params import P_G, P_M
 from .conversion import thrust_along_body, MIN_THRUST_FRACTION, convert_thrust_first

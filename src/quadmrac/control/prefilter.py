@@ -39,9 +39,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from scipy.linalg import expm
 
+from ..numba_cache import njit
 from .law import REF_A, REF_J, REF_P, REF_V, REF_WIDTH
 from .levels import C_H, C_PF, N_PF_CFG
 

@@ -39,9 +39,9 @@ controller trained through the frozen plant model so that the loop follows eq. 5
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from scipy.linalg import expm
 
+from ..numba_cache import njit
 from .networks import ffnn_forward_one, ffnn_online_update_one, flat_ranges, flat_weights
 from . import mrac, robust
 from .nnmrac import max_grad_norm2

@@ -46,8 +46,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..robust_settings import (DEADZONE, DEFAULTS, EMOD, LEVELS, NAMES, NONE, PARAMS, PROJECTION, SIGMA,
                                Robust, RobustError, check, default, parse_cli, resolve)
 

@@ -60,8 +60,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..model.quaternion import matrix_into as quat_matrix  # R(q), row major
 
 from .law import (OUT_MOMENTS, REF_A, REF_J, REF_P, REF_V, REF_YAW, REF_YAW_RATE, Law, LawSpec,

@@ -43,8 +43,8 @@ vector env share a stream per thread (their noise is not that of N single envs).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
 
+from ..numba_cache import njit, prange
 from ..control.law import CMD_WIDTH, OUT_MOMENTS, REF_A, REF_P, REF_V, REF_YAW, Law
 from ..model.params import P_CAP, P_DRAG, P_JXX, P_JYY, P_JZZ, P_MODEL
 from ..model.plant import N_STATE

@@ -31,8 +31,8 @@ import re
 from collections.abc import Mapping
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..control import law as L
 from ..control import se3
 from ..control.stacks import Stack, get_stack

@@ -9,8 +9,8 @@ predictions.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..control.networks import FFNN, ffnn_forward_one
 
 

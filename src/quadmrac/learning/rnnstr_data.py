@@ -18,8 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..control.reference import ATTITUDE_MODEL, ReferenceModel
 from ..control.rnnstr import H, U_LIM, axis_constants, plant_discrete, rnnstr_step_into
 from ..model.params import QuadrotorParams

@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..control.networks import FFNN
 from .rnnstr_data import _linear_model_loop
 

@@ -28,8 +28,8 @@ The numerical core is compiled with Numba and reads the flat parameter array of
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from .params import (
     P_B, P_CAP, P_CAQ, P_CAR, P_CDX, P_CDY, P_CDZ, P_D, P_DRAG, P_G, P_GAMMA,
     P_GROUND_EFFECT, P_JP, P_JXX, P_JYY, P_JZZ, P_L, P_M, P_MODEL, P_R, P_WMAX,

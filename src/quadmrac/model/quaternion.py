@@ -17,7 +17,7 @@ Every function accepts a leading batch axis (arrays of shape (..., 4) and (..., 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..numba_cache import njit
 
 
 def product(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -39,8 +39,9 @@ import types
 from pathlib import Path
 
 import numpy as np
-from numba import njit, prange
 
+from .. import numba_cache
+from ..numba_cache import njit, prange
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_QD, CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, Law)
@@ -295,10 +296,13 @@ def sensing_functions(sensing: bool) -> dict:
 
 
 def cache_name(prefix: str, position, attitude, functions: dict):
-    """(qualname, cacheable) of a specialised kernel: the laws' names (readable) and a digest
-    of the bound functions (module and qualname of each) and of the source files' stamps
-    (path, size, mtime). Not cacheable when a function has no source file."""
-    h = hashlib.sha1(_package_stamp().encode())
+    """(qualname, cacheable) of a specialised kernel: the laws' names (readable), a digest of
+    the bound functions (module and qualname of each, and the stamps of their source files when
+    outside the package) and a digest of the package's source stamps (path, size, mtime). Not
+    cacheable when a function has no source file. The first call of a process deletes the disk
+    cache files of kernels named for other versions of the package's sources
+    (:func:`prune_stale`)."""
+    h = hashlib.sha1()
     cacheable = True
     for key in sorted(functions):
         fn = functions[key]
@@ -311,7 +315,42 @@ def cache_name(prefix: str, position, attitude, functions: dict):
             h.update(_file_stamp(path).encode())
     names = ("none" if position is None else position.name) + (
         "" if attitude is None else "_" + attitude.name)
-    return f"{prefix}_{_slug(names)}_{h.hexdigest()[:12]}", cacheable
+    if cacheable and not _PRUNED:
+        _PRUNED.append(prune_stale())
+    return f"{prefix}_{_slug(names)}_{h.hexdigest()[:12]}_{_package_digest()}", cacheable
+
+
+def _package_digest() -> str:
+    return hashlib.sha1(_package_stamp().encode()).hexdigest()[:8]
+
+
+# the files whose functions are compiled under cache_name's names (their cache folders)
+_SPECIALISED = ("sim/loop.py", "sim/step.py", "gym/kernels.py", "interop/rotorpy.py")
+# (a name without the package digest is of the naming before it: stale too)
+_KERNEL_FILE = re.compile(r"^[^.]+\..*_[0-9a-f]{12}(?:_([0-9a-f]{8}))?-\d+\.py\d+.*\.nb[ic]$")
+_PRUNED: list = []
+
+
+def prune_stale(folders=None) -> int:
+    """Delete, from the disk cache folders of the files that compile specialised kernels (or
+    from ``folders``), the files of kernels named for another package digest than this
+    process's: every edit of the package names its kernels anew, and the old ones would pile
+    up. Returns how many files were deleted."""
+    if folders is None:
+        folders = {numba_cache.cache_folder(_PACKAGE / f) for f in _SPECIALISED}
+    current, n = _package_digest(), 0
+    for folder in folders:
+        if folder is None or not os.path.isdir(folder):
+            continue
+        for entry in os.scandir(folder):
+            m = _KERNEL_FILE.match(entry.name)
+            if m and m.group(1) != current:
+                try:
+                    os.unlink(entry.path)
+                    n += 1
+                except OSError:  # another process deleted it, or a read-only cache
+                    pass
+    return n
 
 
 _KERNELS: dict = {}

@@ -48,8 +48,8 @@ the suspect for the inlined form). The gym kernel and the RotorPy command call t
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P)

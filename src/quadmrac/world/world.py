@@ -28,8 +28,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ..numba_cache import njit
 from .. import budget
 from ..model.params import (P_CAP, P_CAQ, P_CAR, P_CDX, P_CDY, P_CDZ, P_DRAG, P_JXX, P_JYY,
                             P_JZZ, P_M)
