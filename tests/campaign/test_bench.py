@@ -256,16 +256,32 @@ def test_shipped_suites_load():
     names = [c.name for c in robust.conditions]
     for n in ("ideal", "mocap", "rtk", "vio", "wind-light", "wind-moderate", "gust",
               "rotor-loss-20", "rotor-loss-30", "payload+30", "payload-30", "drop", "step-0.5",
-              "step-1", "delay-20ms", "combined", "stress"):
+              "step-1", "delay-20ms", "combined", "stress", "combined-vio", "stress-vio"):
         assert n in names
     assert len(robust.stacks) == 8 and robust.seeds == 10 and robust.profile == "tuned"
     cases = robust.cases()
     assert ("step-0.5" in [c.name for c, t in cases if t == "step"])
-    assert len(cases) == 15 * 2 + 2
+    assert len(cases) == 17 * 2 + 2
     sc, _ = robust.scenarios[("mocap", "main")]
     assert sc.environment is None and sc.duration == 30.0  # issue-18 sensors, not issue 12's
     assert (sc.sensing.preset, sc.sensing.estimator, sc.sensing.position.delay_s) == (
         "mocap", "ekf", 0.005)
+    # issue 18's combined (rtk: "sensors between the two") and stress (its GNSS/VIO figures)
+    sc, _ = robust.scenarios[("combined", "helical")]
+    w = sc.environment.wind
+    assert (sc.sensing.preset, w.speed_m_s, w.turbulence, w.gusts[0].amplitude_m_s) == (
+        "rtk", 3.5, "light", 3.0)
+    assert sc.environment.faults[0].effectiveness == 0.75
+    assert sc.environment.payload.mass_kg == pytest.approx(0.25 * 0.468)
+    sc, _ = robust.scenarios[("stress", "main")]
+    w = sc.environment.wind
+    assert (sc.sensing.position.sigma_m, sc.sensing.position.drift_m_sqrt_s,
+            sc.sensing.position.delay_s) == ((0.03,) * 3, 0.0, 0.02)
+    assert (w.speed_m_s, w.turbulence, w.gusts[0].amplitude_m_s) == (5.0, "moderate", 4.0)
+    assert sc.environment.faults[0].effectiveness == 0.7
+    assert sc.environment.payload.mass_kg == pytest.approx(0.25 * 0.468)
+    sc, _ = robust.scenarios[("stress-vio", "main")]
+    assert sc.sensing.position.drift_m_sqrt_s == 0.005
     sc, _ = robust.scenarios[("step-0.5", "step")]
     assert sc.trajectory.name == "step" and sc.duration == 10.0
     quick = load_suite("quick")
