@@ -305,3 +305,20 @@ def test_the_filter_rate_averages_the_imu_exactly():
         e = _errors(xs, est, np.zeros((len(xs), 6)))
         print(f"filter at {rate:g} Hz on a noiseless 1 kHz IMU: max error {np.abs(e[:, 0:9]).max():.2e}")
         assert np.abs(e[:, 0:9]).max() < tol, rate
+
+
+@pytest.mark.parametrize("preset", ["mocap", "rtk"])
+def test_estimation_rmse_at_the_kalman_bound(preset):
+    # the filter's position error on the smooth motion (after 5 s; the RMS over seeds 0-3)
+    # against the linear Kalman filter's at hover with the same Q, R, P0 and rates
+    # (sensing.kalman_bound): measured 1.05 (mocap) and 1.06 (rtk) of it; the same filter
+    # with its process noise 100 times the IMU's was 1.58 / 1.38 of it on seed 0, with 0.01
+    # times 2.65 / 2.52: a filter that is not tuned to the sensors fails
+    from quadmrac.sensing.kalman_bound import position_bound_m
+
+    bound = position_bound_m(C.parse({"preset": preset}, None))
+    assert bound == pytest.approx({"mocap": 2.728e-4, "rtk": 9.908e-3}[preset], rel=1e-3)
+    pos = np.array([_rmse(preset, seed)[0] for seed in range(4)])
+    rms = math.sqrt(np.mean(pos ** 2))
+    print(f"{preset}: {np.round(pos * 1000, 3)} mm, RMS {rms / bound:.3f} of the bound")
+    assert 0.9 * bound < rms < 1.2 * bound
