@@ -6,7 +6,9 @@ Per preset (mocap, rtk, vio, each with its default estimator, the EKF) and traje
 the scenario's settling time (5 s) the RMS over time of x_hat - x (``FlightLog.state_est``
 against ``FlightLog.state``): position and velocity as 3-D norms, attitude as the angle of
 q_hat^-1 q. Prints a Markdown table: the median over the seeds (the range in brackets) beside
-the preset's position (3-D), velocity and heading sigmas. Not a speed benchmark; it lives here
+the preset's position (3-D), velocity and heading sigmas and the position's Kalman bound
+(``quadmrac.sensing.kalman_bound``: a consistent linear filter on the same sensors at hover,
+over the same window; the drift, which no filter sees, left out). Not a speed benchmark; it lives here
 because it is run by hand, as they are (docs/sensors.md, "Estimation error").
 
 Run: python benchmarks/estimation_error.py [--seeds 5] [--seconds 30] [--stack lqr]
@@ -21,6 +23,7 @@ import numpy as np
 
 from quadmrac import load_scenario, simulate
 from quadmrac.sensing.config import PRESETS, parse
+from quadmrac.sensing.kalman_bound import position_bound_m
 
 
 def angle_deg(q, qh):
@@ -49,9 +52,10 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--stack", default="lqr")
     args = ap.parse_args()
-    print("| preset | trajectory | position RMSE [mm] | position sigma (3-D) [mm] | velocity RMSE "
-          "[mm/s] | velocity sigma [mm/s] | attitude RMSE [deg] | heading sigma [deg] |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| preset | trajectory | position RMSE [mm] | Kalman bound [mm] | position sigma (3-D) "
+          "[mm] | velocity RMSE [mm/s] | velocity sigma [mm/s] | attitude RMSE [deg] | heading "
+          "sigma [deg] |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for traj in ("helical", "main"):
         sc = load_scenario(traj)
         for preset in ("mocap", "rtk", "vio"):
@@ -62,7 +66,8 @@ def main() -> None:
             p, v, a = (list(c) for c in zip(*rows))
             _, pos, hdg = PRESETS[preset]
             vs = f"{pos.velocity_sigma_m_s * 1000:g}" if pos.velocity_sigma_m_s else "none"
-            print(f"| {preset} | {traj} | {_cell(p, 1000, '.2f')} | "
+            bound = position_bound_m(parse({"preset": preset}, None), sc.settle_s, args.seconds)
+            print(f"| {preset} | {traj} | {_cell(p, 1000, '.2f')} | {bound * 1000:.2f} | "
                   f"{np.linalg.norm(pos.sigma_m) * 1000:.2f} | {_cell(v, 1000, '.1f')} | {vs} | "
                   f"{_cell(a, 1, '.3f')} | {np.degrees(hdg.sigma_rad):.2f} |", flush=True)
 
