@@ -13,19 +13,23 @@ from quadmrac.world.trajectories import Helical
 
 P = QuadrotorParams()
 H = 0.01  # the tuned position law's tick at 100 Hz
-CFG = tuned.level_cfg(P, H, "position")
+CFG = tuned.level_cfg(P, H, "position")  # shipped: starts at the vehicle's state
+CFG_PATH = CFG.copy()
+CFG_PATH[C_PF + 8] = 0.0  # starts at the path's first sample
 V_MAX, A_MAX, K = tuned.PREFILTER_V_MAX, tuned.PREFILTER_A_MAX, tuned.PREFILTER_GAIN
 WN = 2.0 * K
 
 
-def _run(refs, start=None):
+def _run(refs, start=None, cfg=CFG_PATH, x=None):
     """Filtered samples (n, REF_WIDTH) of reference rows ``refs``; ``start``: [p_f, v_f] to
-    start from instead of the first sample."""
+    start from instead of the first sample (or the vehicle's state ``x``, 13, with ``cfg``'s
+    start flag)."""
     pst = prefilter.state_block()
     if start is not None:
         pst[:6], pst[6] = start, 1.0
     wk = np.zeros(prefilter.N_PF_WORK)
-    return np.array([prefilter.step(CFG, pst, np.zeros(13), r, H, wk).copy() for r in refs])
+    x = np.zeros(13) if x is None else x
+    return np.array([prefilter.step(cfg, pst, x, r, H, wk).copy() for r in refs])
 
 
 def _rows(pos, vel=None, acc=None):
@@ -106,7 +110,28 @@ def test_a_jump_is_followed_within_the_limits_and_without_overshoot(direction):
 
 
 def test_a_filter_started_off_the_path_starts_where_the_path_is():
-    # not started: the first sample is the path's own (a start off the path is the plant's)
+    # not started, path start: the first sample is the path's own (a start off the path is
+    # the plant's)
     f = _run(_rows(np.full((3, 3), 2.0)))
     np.testing.assert_array_equal(f[:, REF_P:REF_P + 3], 2.0)
     np.testing.assert_array_equal(f[:, REF_V:REF_A + 3], 0.0)
+
+
+def test_the_shipped_filter_enters_a_moving_path_from_the_vehicle_at_rest():
+    """The helix start (issue 18): the vehicle at rest at p(0) under a path at 1.41 m/s. The
+    first sample is the vehicle's state; the filter joins the path within its limits
+    (relative acceleration <= a_max) and ends on it."""
+    assert tuned.PREFILTER_FROM_VEHICLE and CFG[C_PF + 8] == 1.0
+    t = np.arange(0.0, 8.0, H)
+    s = Helical().sample(t)
+    refs = _rows(s.pos, s.vel, s.acc)
+    refs[:, REF_J:REF_J + 3] = s.jerk
+    x = np.zeros(13)
+    x[:3], x[6] = s.pos[0], 1.0
+    f = _run(refs, cfg=CFG, x=x)
+    np.testing.assert_array_equal(f[0, REF_P:REF_P + 3], s.pos[0])
+    np.testing.assert_array_equal(f[0, REF_V:REF_V + 3], 0.0)
+    rel = f[:, REF_A:REF_A + 3] - s.acc
+    assert np.max(np.linalg.norm(rel, axis=1)) <= A_MAX * (1 + 1e-9)
+    assert np.max(np.linalg.norm(f[:, REF_P:REF_P + 3] - s.pos, axis=1)[-100:]) < 1e-4
+    assert np.max(np.linalg.norm(rel, axis=1)[:10]) > 0.99 * A_MAX  # it was a jump

@@ -54,15 +54,22 @@ def _settled(log):
     return float(np.sqrt(np.mean(np.sum(e[m] ** 2, axis=1)))), float(at_limit)
 
 
-# (stack, scenario table, settled RMSE [m] measured with the projection, and without it):
-# the issue 17 suite's payload-30 (30 % lighter than the laws assume) and delay-20ms cells
-CASES = [("lqr", '[payload]\ntime_s = 0.0\nmass_kg = -0.1404\n', 0.0821, 0.431),
-         ("mrac", '[sensors]\ndelay_s = 0.02\n', 0.0284, 0.370),
-         ("nnmrac-lyap", '[sensors]\ndelay_s = 0.02\n', 0.0302, 0.423)]
+# (stack, scenario table, settled RMSE [m] measured now, and before issue 18's mends): the
+# issue 17 suite's payload-30 (30 % lighter than the laws assume) and delay-20ms cells; lqr
+# since the thrust along the body axis, the MRAC family since the prefilter's start at the
+# vehicle (tuned.PREFILTER_FROM_VEHICLE, with the attitude-lag lead)
+PAYLOAD_30 = '[payload]\ntime_s = 0.0\nmass_kg = -0.1404\n'
+DELAY_20 = '[sensors]\ndelay_s = 0.02\n'
+CASES = [("lqr", PAYLOAD_30, 0.0821, 0.431),
+         ("mrac", PAYLOAD_30, 0.0207, 0.337),
+         ("mrac", DELAY_20, 0.0301, 0.370),
+         ("nnmrac-offline", DELAY_20, 0.0301, 0.432),
+         ("nnmrac-lyap", DELAY_20, 0.0304, 0.423)]
+IDS = [f"{c[0]}-{'payload-30' if c[1] is PAYLOAD_30 else 'delay-20ms'}" for c in CASES]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("stack,extra,after,before", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("stack,extra,after,before", CASES, ids=IDS)
 def test_the_helix_start_no_longer_locks_into_the_tilt_limit_cycle(tmp_path, stack, extra,
                                                                    after, before):
     """Before: from the helix start the cascade swung between the +-60 deg tilt limits to the

@@ -62,6 +62,44 @@ def test_shaped_command_makes_the_path_the_reference_output():
         assert (e < bound) if shaped else (e > bound)
 
 
+def test_attitude_lag_lead_cancels_a_first_order_force_lag():
+    """Issue 18: per translational axis m s'' + Cd s' = L(s) u with L = 1 / (1 + tau s) (the
+    attitude loop's lag), u = k1 (r - s) - k2 s' and r shaped with the lead c_j = tau c_a.
+    The error's transfer from the path, E/P = 1 - L k1 (1 + c_v s + c_a s^2 + c_j s^3) /
+    (m s^2 + Cd s + L (k1 + k2 s)), is Cd tau s^2 / (1 + tau s) / (...): zero without drag;
+    without the lead (m s + Cd) tau s^2 / (1 + tau s) / (...)."""
+    assert tuned.ATTITUDE_LAG_S == pytest.approx(2 * 0.9 / 40.0)
+    tau = tuned.ATTITUDE_LAG_S
+    k1, k2 = tuned.position_gain(P, 0)
+    w = 1j * np.array([0.5, 1.0, 2.0])  # the helix turns at 1 rad/s
+    lag = 1.0 / (1.0 + tau * w)
+
+    def error(lead, cd):
+        c_v, c_a, c_j = tuned.shaping(0.0, tau if lead else 0.0)
+        kk2 = k2 + P.Cdx - cd  # the gains matched to drag cd
+        return np.abs(1 - lag * k1 * (1 + c_v * w + c_a * w ** 2 + c_j * w ** 3)
+                      / (P.m * w ** 2 + cd * w + lag * (k1 + kk2 * w)))
+
+    assert np.max(error(True, 0.0)) < 1e-12
+    cd = P.Cdx
+    d = np.abs((P.m * w ** 2 + cd * w + lag * (k1 + k2 * w)) * (1.0 + tau * w))
+    np.testing.assert_allclose(error(True, cd), np.abs(cd * tau * w ** 2) / d, rtol=1e-9)
+    np.testing.assert_allclose(error(False, cd), np.abs((P.m * w + cd) * tau * w ** 2) / d,
+                               rtol=1e-9)
+    # at the helix' 1 rad/s: 1.3 mm per metre of path without the lead, 0.5 mm with it
+    assert error(False, cd)[1] == pytest.approx(1.34e-3, rel=0.01)
+    assert error(True, cd)[1] == pytest.approx(0.53e-3, rel=0.01)
+    # the cfg holds the lead; the pre-issue-18 teacher of the tuned networks does not
+    from quadmrac.control import mrac
+    from quadmrac.control.levels import C_SHAPE
+
+    h = 0.01
+    c_a = 1.0 / tuned.POSITION_MODEL.wn ** 2
+    assert tuned.level_cfg(P, h, "position")[C_SHAPE + 2] == pytest.approx((0.5 * h + tau) * c_a)
+    pre = mrac.POSITION_TUNED_PRE.build(P, h, np.r_[np.zeros(6), 1.0, np.zeros(6)])
+    assert pre.cfg[C_SHAPE + 2] == pytest.approx(0.5 * h * c_a)
+
+
 @pytest.mark.parametrize("name", ["lqr", "mrac"])
 def test_tuned_stacks_track_the_helix_at_centimetre_level(name):
     log = simulate(load_scenario("helical"), name, profile="tuned")

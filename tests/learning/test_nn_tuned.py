@@ -32,11 +32,12 @@ FAST = dict(plant_epochs=30, init_epochs=30, max_nfev=3)
 # helical nnmrac-offline 0.00277 -> 0.00219, nnmrac-online 0.00286 -> 0.00263; main
 # nnmrac-offline 0.00287 -> 0.00289, nnmrac-online 0.00299 -> 0.00300
 MEASURED = {
-    # helical since the thrust along the measured body axis (conversion.thrust_along_body)
-    ("helical", "mrac"): 0.00279, ("helical", "nnmrac-offline"): 0.00243,
+    # since the prefilter's start at the vehicle and the attitude-lag lead (issue 18,
+    # tuned.PREFILTER_FROM_VEHICLE, tuned.ATTITUDE_LAG_S)
+    ("helical", "mrac"): 0.00264, ("helical", "nnmrac-offline"): 0.00255,
     ("helical", "nnmrac-online"): 0.00266,  # attitude networks online (issue 10 item 6)
-    ("main", "mrac"): 0.00300, ("main", "nnmrac-offline"): 0.00289,
-    ("main", "nnmrac-online"): 0.00300,
+    ("main", "mrac"): 0.00272, ("main", "nnmrac-offline"): 0.00263,
+    ("main", "nnmrac-online"): 0.00272,
 }
 
 

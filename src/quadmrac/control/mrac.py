@@ -350,11 +350,14 @@ ATTITUDE_TUNED = LawSpec(
 # ----- the tuned laws as they were before issue 18 (the shipped tuned networks' teacher) ----
 def pre_saturation(law: Law) -> Law:
     """A tuned MRAC law without issue 18's saturation handling: no hedging, no thrust budget,
-    no reference prefilter (position), eq. 18 (attitude). The shipped tuned networks were
+    no reference prefilter and no attitude-lag lead (position), eq. 18 (attitude). The shipped tuned networks were
     trained on flights of these laws (learning/training.py flies them), so that training keeps
     reproducing them; retraining on the hedged laws is a separate step."""
+    from . import tuned
+
     cfg = law.cfg.copy()
     if law.output == OUT_ATTITUDE:
+        cfg[C_SHAPE + 2] = tuned.shaping(cfg[C_H])[2]  # no attitude-lag lead
         cfg[C_FMAX] = 0.0
         cfg[C_PF] = 0.0
         cfg[C_HEDGE] = 0.0

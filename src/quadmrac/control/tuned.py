@@ -28,6 +28,15 @@ derivations (docs/paper-map.md, "The tuned profile"):
    (a raw step otherwise asks for a 60 deg tilt and 5x the moments the rotors make); a smooth
    path passes unchanged and the tracking error is never limited. 2 m/s^2 by measurement:
    3 m/s^2 still saturates the tuned RNN-STR attitude on a 0.5 m step (docs/paper-map.md).
+   It starts at the vehicle's state (``PREFILTER_FROM_VEHICLE``): the helix starts at rest
+   under a path already moving at 1.41 m/s, and entered from rest it asks for at most
+   ``PREFILTER_A_MAX`` instead of the whole thrust budget at a 57 deg tilt.
+7. **Attitude-lag lead** (issue 18): the force the position law asks for arrives through the
+   attitude loop, which follows q_d about ``ATTITUDE_LAG_S`` = 2 zeta_a / wn_a = 45 ms late
+   (the 40 rad/s model's low-frequency lag); the feed-forward m a_d is taken that far ahead,
+   m (a_d + tau j_d), i.e. r gains tau j_d / wn_p^2 (:func:`level_cfg`). The reference
+   model's output then leads the path by tau j_d / wn_p^2 (1.2 mm on the helix) and the
+   vehicle, a lag behind it, flies on the path.
 """
 
 from __future__ import annotations
@@ -51,7 +60,9 @@ MAX_TILT_DEG = 60.0
 PREFILTER_V_MAX = 1.0
 PREFILTER_A_MAX = 2.0
 PREFILTER_GAIN = 2.0
-PREFILTER_FROM_VEHICLE = False  # start at the vehicle's state (True) or at the path's
+PREFILTER_FROM_VEHICLE = True  # start at the vehicle's state (True) or at the path's
+# the attitude loop's low-frequency lag [s]: 2 zeta / wn of its reference model (item 7)
+ATTITUDE_LAG_S = 2.0 * ATTITUDE_MODEL.zeta / ATTITUDE_MODEL.wn
 
 # adaptation rates and projection bounds (units of levels.MracGains)
 POSITION_GAINS = levels.MracGains(20.0, (20.0, 200.0), (-1.0, 20.0), (3.0, 3.0))
@@ -103,25 +114,28 @@ def _level(params, h: float, level: str) -> np.ndarray:
     return cfg
 
 
-def shaping(h: float) -> tuple[float, float, float]:
+def shaping(h: float, lag: float = 0.0) -> tuple[float, float, float]:
     """Coefficients (c_v, c_a, c_j) of r = p_d + c_v v_d + c_a a_d + c_j j_d at a tick.
 
     The continuous shaping is r = p_d + (2 zeta / wn) v_d + a_d / wn^2. The discretised model
     holds r over the tick (zero-order hold), which lags by half a tick (5 mm at 1 m/s and
     100 Hz); the command is therefore taken half a tick ahead, r(t + h/2) ~ r(t) + h/2 r'(t),
-    with r' = v_d + (2 zeta / wn) a_d + j_d / wn^2: that is what the jerk is used for."""
+    with r' = v_d + (2 zeta / wn) a_d + j_d / wn^2: that is what the jerk is used for.
+    ``lag`` [s] adds the attitude-lag lead lag j_d / wn^2 (item 7; 0: the model follows the
+    path itself, as before issue 18's lead)."""
     wn, z = POSITION_MODEL.wn, POSITION_MODEL.zeta
     c_v, c_a = 2.0 * z / wn, 1.0 / (wn * wn)
-    return c_v + 0.5 * h, c_a + 0.5 * h * c_v, 0.5 * h * c_a
+    return c_v + 0.5 * h, c_a + 0.5 * h * c_v, (0.5 * h + lag) * c_a
 
 
 def level_cfg(params, h: float, level: str) -> np.ndarray:
     """cfg of a tuned law: three axis configurations, the nominal parameters, and (position)
-    [c_v, c_a, c_j, tan(max tilt), thrust budget] for the shaped command, the tilt limit and
-    thrust first, then the reference prefilter's block (levels.C_PF)."""
+    [c_v, c_a, c_j, tan(max tilt), thrust budget] for the shaped command (with the
+    attitude-lag lead), the tilt limit and thrust first, then the reference prefilter's block (levels.C_PF)."""
     base = [_level(params, float(h), level), params.to_array()]
     if level == "position":
-        base.append([*shaping(float(h)), math.tan(max_tilt_rad(params)), thrust_budget(params)])
+        base.append([*shaping(float(h), ATTITUDE_LAG_S), math.tan(max_tilt_rad(params)),
+                     thrust_budget(params)])
         base.append(prefilter.cfg_block(float(h), PREFILTER_V_MAX, PREFILTER_A_MAX,
                                         PREFILTER_GAIN, PREFILTER_FROM_VEHICLE))
     return np.concatenate(base)
