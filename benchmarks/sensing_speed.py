@@ -9,19 +9,25 @@ machine hits all cases alike). Per case: the median over the rounds of the close
 (``FlightLog.wall_s``, the compiled loop alone) as plant steps/s and ns per plant step, and the
 ratio of the sensing flight's median speed to the ideal flight's (the issue's target: >= 50 %);
 also the best (fastest) run of each and their ratio, since load on the shared machine only ever
-adds time.
+adds time. ``--cpu``: the loop's CPU time instead (``time.thread_time`` in place of the
+clock ``simulate`` reads for ``wall_s``: one flight flies in the calling thread), the figure to
+read when the shared machine is loaded (a process waiting for a core adds no CPU time).
 
-Run: python benchmarks/sensing_speed.py [--runs 7] [--seconds 20] [--stacks lqr,indi] [--json]
+Run: python benchmarks/sensing_speed.py [--runs 7] [--seconds 20] [--stacks lqr,indi] [--cpu]
+[--json]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import time
+import types
 from pathlib import Path
 
 import _bench
 import quadmrac
+import quadmrac.sim.simulate as _simulate
 from quadmrac import load_scenario, simulate
 from quadmrac.sensing.config import parse
 
@@ -60,8 +66,9 @@ def measure(stacks: list[str], runs: int, seconds: float) -> list[dict]:
 
 
 def _text(r: dict) -> None:
+    clock = "the loop's CPU time (--cpu)" if r.get("cpu") else "FlightLog.wall_s"
     print(f"helical, tuned, {r['seconds']} s ({r['rows'][0]['steps']} plant steps), "
-          f"median of {len(r['rows'][0]['runs'])} rounds of FlightLog.wall_s")
+          f"median of {len(r['rows'][0]['runs'])} rounds of {clock}")
     print(f"{'stack':8s} {'case':6s} {'steps/s':>10s} {'ns/step':>8s} {'speed / ideal':>14s}"
           f" {'best ns/step':>13s} {'best / ideal':>13s}")
     for x in r["rows"]:
@@ -79,12 +86,16 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--stacks", default="lqr,indi")
+    ap.add_argument("--cpu", action="store_true", help="the loop's CPU time, not wall time")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.cpu:  # simulate's wall_s then reads the thread's CPU clock
+        _simulate.time = types.SimpleNamespace(perf_counter=time.thread_time)
     stacks = [s for s in args.stacks.split(",") if s]
     result = {"machine": _bench.machine(), "seconds": args.seconds,
               "src": str(Path(quadmrac.__file__).parent),
-              "rows": measure(stacks, args.runs, args.seconds), "target": TARGET}
+              "rows": measure(stacks, args.runs, args.seconds), "target": TARGET,
+              "cpu": args.cpu}
     _bench.emit(result, args.json, _text)
 
 

@@ -14,9 +14,11 @@ from quadmrac.sensing import config as C
 from quadmrac.sensing.complementary import cf_step  # noqa: F401 (compiled with the module)
 from quadmrac.sensing.ekf import (
     E_OUT,
+    SMALL_ANGLE2,
     inject,
     predict,
     propagate,
+    quat_exp_mul,
     update_axis,
     update_yaw,
 )
@@ -51,6 +53,24 @@ def _random_state(rng):
     x[10:16] *= 0.05
     L = rng.normal(size=(15, 15)) * 0.1
     return x, L @ L.T + 1e-3 * np.eye(15)
+
+
+def test_quat_exp_mul_series_and_exact_branches_match_scipy():
+    """q (x) Exp(r) against SciPy for rotations below SMALL_ANGLE2 (the series: an IMU
+    sample's, an update's) and above it (sqrt, cos, sin), both sides of the switch: within a
+    few ulps, and a unit quaternion out."""
+    rng = np.random.default_rng(3)
+    edge = math.sqrt(SMALL_ANGLE2)
+    for mag in (0.0, 1e-9, 1e-4, 0.01, edge * (1 - 1e-12), edge * (1 + 1e-12), 0.3, 2.0):
+        for _ in range(50):
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            d = rng.normal(size=3)
+            r = mag * d / np.linalg.norm(d)
+            out = np.zeros(4)
+            quat_exp_mul(q, r[0], r[1], r[2], out)
+            same_quat(out, quat_mul_exp(q, r), 4e-16)
+            assert abs(np.linalg.norm(out) - 1.0) < 4e-16
 
 
 def test_predict_matches_a_dense_numpy_version():

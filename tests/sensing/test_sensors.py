@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from numba import njit
+from scipy import stats
 
 from quadmrac.sensing import config as C
 from quadmrac.sensing.sense import build, sense
@@ -18,6 +19,8 @@ from quadmrac.sensing.sensors import (
     S_MEAS,
     S_NEW,
     deliver_all,
+    normal,
+    normal2,
     sensors_step,
 )
 from quadmrac.world.scenario import ScenarioError, _parse
@@ -57,6 +60,37 @@ def _static(sensors, n, seed=1):
     imu, bias = np.zeros((n, 6)), np.zeros((n, 6))
     m = _run_static(s, _x0(), n, imu, bias)
     return s, imu[:m], bias[:m]
+
+
+@njit
+def _normals(rng, out):
+    for k in range(out.shape[0]):
+        out[k, 0], out[k, 1] = normal2(rng, 0)
+
+
+def test_polar_normals_are_standard_normal_pairs():
+    """Marsaglia's polar method (sensors.normal2): 400,000 pairs of one stream against N(0, 1):
+    the moments, a Kolmogorov-Smirnov test, the tails at 3 and 4 sigma, the two draws of a
+    pair and successive pairs uncorrelated; the same stream state gives the same draws."""
+    z = np.zeros((400_000, 2))
+    _normals(np.array([12345], np.uint64), z)
+    for col in (z[:, 0], z[:, 1], z.ravel()):
+        n = col.size
+        assert abs(col.mean()) < 4.0 / math.sqrt(n)
+        assert abs(col.std() - 1.0) < 4.0 * math.sqrt(0.5 / n)
+        assert abs(stats.kurtosis(col)) < 4.0 * math.sqrt(24.0 / n)
+        assert stats.kstest(col, "norm").pvalue > 1e-3
+    f = z.ravel()
+    for c in (3.0, 4.0):
+        p = 2 * stats.norm.sf(c)
+        assert abs((np.abs(f) > c).mean() - p) < 5.0 * math.sqrt(p / f.size)
+    assert abs(np.corrcoef(z[:, 0], z[:, 1])[0, 1]) < 4.0 / math.sqrt(z.shape[0])
+    assert abs(np.corrcoef(f[:-1], f[1:])[0, 1]) < 4.0 / math.sqrt(f.size)
+    z2 = np.zeros((1000, 2))
+    _normals(np.array([12345], np.uint64), z2)
+    assert np.array_equal(z2, z[:1000])
+    r1, r2 = np.array([7], np.uint64), np.array([7], np.uint64)
+    assert normal(r1, 0) == normal2(r2, 0)[0] and r1[0] == r2[0]
 
 
 def test_noise_density_gives_the_per_sample_sigma_at_two_rates():

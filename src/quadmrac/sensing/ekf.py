@@ -73,13 +73,23 @@ E_U, E_ACC, E_DQ, E_NACC, E_OUT = 78, 84, 90, 94, 95  # the period's IMU average
 N_EST = 111  # the integrated rotation, the sample count, the output predictor's state
 
 
+SMALL_ANGLE2 = 2.5e-3  # [rad^2]: below, quat_exp_mul's cos and sin by their series
+
+
 @compiled
 def quat_exp_mul(q, rx, ry, rz, out):
-    """out = q (x) Exp(r), normalised (r a rotation vector; ``out`` may be ``q``)."""
-    th = np.sqrt(rx * rx + ry * ry + rz * rz)
-    if th < 1e-12:
-        c, k = 1.0, 0.5
+    """out = q (x) Exp(r), normalised (r a rotation vector; ``out`` may be ``q``).
+
+    Exp(r) = [cos(|r|/2), sin(|r|/2) r / |r|]; for |r|^2 < SMALL_ANGLE2 (|r| < 0.05 rad: an
+    IMU sample's rotation below 50 rad/s at 1 kHz, every update's correction) both by their
+    series in |r|^2 to the |r|^6 term, no sqrt, sin or cos: the first term left out is below
+    (0.05)^8 / 10321920 = 4e-18, under half an ulp of 1 (tests/sensing/test_ekf.py)."""
+    t2 = rx * rx + ry * ry + rz * rz
+    if t2 < SMALL_ANGLE2:
+        c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0)))
+        k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0)))
     else:
+        th = np.sqrt(t2)
         c, k = np.cos(0.5 * th), np.sin(0.5 * th) / th
     d1, d2, d3 = k * rx, k * ry, k * rz
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
@@ -87,8 +97,8 @@ def quat_exp_mul(q, rx, ry, rz, out):
     n1 = q0 * d1 + q1 * c + q2 * d3 - q3 * d2
     n2 = q0 * d2 - q1 * d3 + q2 * c + q3 * d1
     n3 = q0 * d3 + q1 * d2 - q2 * d1 + q3 * c
-    nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
-    out[0], out[1], out[2], out[3] = n0 / nn, n1 / nn, n2 / nn, n3 / nn
+    inv = 1.0 / np.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+    out[0], out[1], out[2], out[3] = n0 * inv, n1 * inv, n2 * inv, n3 * inv
 
 
 @compiled
