@@ -156,6 +156,33 @@ def test_heading_update_matches_numpy():
     assert abs(z - math.atan2(R2[1, 0], R2[0, 0])) < 0.05
 
 
+def test_position_and_heading_of_one_tick_are_one_batch_update():
+    """The filter's updates of one tick (three position axes, then the heading, on P's upper
+    triangle) and one injection: the batch NumPy update with the four rows stacked."""
+    rng = np.random.default_rng(8)
+    x, P = _random_state(rng)
+    R = rot(x[6:10])
+    psi = math.atan2(R[1, 0], R[0, 0])
+    z = np.concatenate([x[0:3] + rng.normal(size=3) * 0.05, [psi - 0.03]])
+    r = np.array([1e-4, 2e-4, 3e-4, 1e-3])
+    xe, Pe, dx, ph = x.copy(), P.copy(), np.zeros(15), np.zeros(15)
+    for i in range(3):
+        update_axis(xe, Pe, dx, i, z[i], r[i], ph)
+    update_yaw(xe, Pe, dx, z[3], r[3], ph, np.zeros(9))
+    inject(xe, Pe, dx)
+    J = -R @ skew([1.0, 0.0, 0.0])
+    H = np.zeros((4, 15))
+    H[0:3, 0:3] = np.eye(3)
+    H[3, 6:9] = (R[0, 0] * J[1] - R[1, 0] * J[0]) / (R[0, 0] ** 2 + R[1, 0] ** 2)
+    y = np.concatenate([z[0:3] - x[0:3], [z[3] - psi]])
+    xr, Pr = _reference_update(x, P, H, y, np.diag(r))
+    np.testing.assert_allclose(xe[[0, 1, 2, 3, 4, 5] + list(range(10, 16))],
+                               xr[[0, 1, 2, 3, 4, 5] + list(range(10, 16))], atol=1e-12)
+    same_quat(xe[6:10], xr[6:10], 1e-12)
+    np.testing.assert_allclose(Pe, Pr, atol=1e-12)
+    assert np.array_equal(Pe, Pe.T)
+
+
 # ----- closed runs on a true motion -----------------------------------------------------------
 @njit
 def _truth(n, T, g, x0, out):

@@ -21,8 +21,10 @@ F P F^T is evaluated block by block (A is sparse: about 800 multiply-adds, not 6
 
 Updates (sequential scalar updates, equal to the batch update for a diagonal R): position
 (H = [I 0 0 0 0]), velocity (H = [0 I 0 0 0]) and heading psi = atan2(R10, R00),
-H_theta = (R00 J[1] - R10 J[0]) / (R00^2 + R10^2) with J = d(R e1)/d(dtheta) = -R [e1]x; then
-the injection x <- x (+) dx (q <- q (x) Exp(dtheta)) and the reset P <- G P G^T with
+H_theta = (R00 J[1] - R10 J[0]) / (R00^2 + R10^2) with J = d(R e1)/d(dtheta) = -R [e1]x, on
+P's upper triangle; then, once for all the measurements of one filter tick (position and
+heading taken at the same time are one batch update, linearised at one nominal state), the
+injection x <- x (+) dx (q <- q (x) Exp(dtheta)) and the reset P <- G P G^T with
 G_theta = I - [dtheta / 2]x.
 
 Delayed measurements are fused at their own time, as PX4's EKF2 does with its buffers: the
@@ -195,23 +197,25 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
 
 @compiled
 def _apply(P, dx, ph, S, y):
-    """dx += K y, P -= K (P h)^T with K = P h / S (P symmetric: the upper triangle, mirrored)."""
+    """dx += K y, P -= K (P h)^T with K = P h / S, on P's upper triangle only (P is
+    symmetric: the updates read and write the upper triangle, :func:`inject` mirrors it)."""
     inv = 1.0 / S
     for a in range(15):
         ka = ph[a] * inv
         dx[a] += ka * y
         for b in range(a, 15):
-            v = P[a, b] - ka * ph[b]
-            P[a, b] = v
-            P[b, a] = v
+            P[a, b] -= ka * ph[b]
 
 
 @compiled
 def update_axis(x, P, dx, i, z, r, ph):
     """Scalar update of error-state component i (< 6: p or v) with measurement z of
-    nominal x[i], variance r (``dx`` accumulates the error-state estimate; ``ph`` work)."""
-    for a in range(15):
+    nominal x[i], variance r (``dx`` accumulates the error-state estimate; ``ph`` work; P's
+    upper triangle)."""
+    for a in range(i):
         ph[a] = P[a, i]
+    for a in range(i, 15):
+        ph[a] = P[i, a]
     S = ph[i] + r
     _apply(P, dx, ph, S, z - x[i] - dx[i])
 
@@ -219,13 +223,17 @@ def update_axis(x, P, dx, i, z, r, ph):
 @compiled
 def update_yaw(x, P, dx, z, r, ph, R):
     """Scalar update with a heading measurement z [rad] of variance r (module docstring;
-    ``R``: work space, 9)."""
+    ``R``: work space, 9; P's upper triangle)."""
     rot(x[X_Q:X_Q + 4], R)
     n = R[0] * R[0] + R[3] * R[3]
     h1 = (R[3] * R[2] - R[0] * R[5]) / n
     h2 = (R[0] * R[4] - R[3] * R[1]) / n
-    for a in range(15):
+    for a in range(7):
         ph[a] = P[a, 7] * h1 + P[a, 8] * h2
+    ph[7] = P[7, 7] * h1 + P[7, 8] * h2
+    ph[8] = P[7, 8] * h1 + P[8, 8] * h2
+    for a in range(9, 15):
+        ph[a] = P[7, a] * h1 + P[8, a] * h2
     S = h1 * ph[7] + h2 * ph[8] + r
     _apply(P, dx, ph, S, wrap(z - yaw_of(x[6], x[7], x[8], x[9]) - h1 * dx[7] - h2 * dx[8]))
 
@@ -233,7 +241,10 @@ def update_yaw(x, P, dx, z, r, ph, R):
 @compiled
 def inject(x, P, dx):
     """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0.
-    P must be exactly symmetric on entry, as :func:`_apply` leaves it."""
+    P's upper triangle is read (the updates leave the lower one stale): mirrored first."""
+    for a in range(15):
+        for b in range(a + 1, 15):
+            P[b, a] = P[a, b]
     for a in range(3):
         x[X_P + a] += dx[a]
         x[X_V + a] += dx[3 + a]
@@ -252,7 +263,7 @@ def inject(x, P, dx):
         P[r, 7] = -t3 * a0 + a1 + t1 * a2
         P[r, 8] = t2 * a0 - t1 * a1 + a2
     # symmetrise: only the theta rows and columns can differ (P is exactly symmetric after
-    # _apply, and G touches nothing else)
+    # the mirror, and G touches nothing else)
     for a in range(15):
         for b in range(6, 9):
             if a < b or a > 8:
@@ -264,7 +275,8 @@ def inject(x, P, dx):
 
 @compiled
 def fuse(s, x, P, row):
-    """Fuse ``pend`` row ``row`` (position [and velocity], or heading) into (x, P)."""
+    """Fuse ``pend`` row ``row`` (position [and velocity], or heading) into the error state
+    ``est[E_DX:]`` and P's upper triangle; :func:`inject` ends the tick's updates."""
     cfg, pend, est = s.cfg, s.pend, s.est
     dx = est[E_DX:E_DX + 15]
     ph = est[E_PH:E_PH + 15]
@@ -276,7 +288,6 @@ def fuse(s, x, P, row):
                 update_axis(x, P, dx, 3 + a, pend[row, 6 + a], cfg[C_R_VEL], ph)
     else:
         update_yaw(x, P, dx, pend[row, 3], cfg[C_R_HDG], ph, est[E_W:E_W + 9])
-    inject(x, P, dx)
 
 
 @compiled
@@ -313,6 +324,7 @@ def ekf_step(s, k):
             if jj > jm:
                 predict(rx[(jj - 1) % n], rP[(jj - 1) % n], ru[sl], T, qn, g, rx[sl], rP[sl],
                         wk)
+            fused = False
             for kind in (K_POS, K_HDG):  # a fixed order for measurements of one time
                 for r in range(pend.shape[0]):
                     if (pend[r, 2] == kind and pend[r, 0] <= k
@@ -320,6 +332,9 @@ def ekf_step(s, k):
                         fuse(s, rx[sl], rP[sl], r)
                         deliver(s, k, r)
                         pend[r, 2] = K_FREE
+                        fused = True
+            if fused:  # one injection for all the updates of this tick
+                inject(rx[sl], rP[sl], est[E_DX:E_DX + 15])
     est[E_J] = j
     for a in range(N_X):
         est[E_OUT + a] = rx[slot, a]
