@@ -22,8 +22,8 @@ from quadmrac.sensing.ekf import (
     update_axis,
     update_yaw,
 )
-from quadmrac.sensing.sense import build, sense, specific_force
-from quadmrac.sensing.sensors import I_N_EST, S_BG, S_IMU
+from quadmrac.sensing.sense import build, reads_only_at_ticks, sense, specific_force
+from quadmrac.sensing.sensors import I_N_EST, I_OUT, S_BG, S_IMU
 
 DT = 0.001
 G = 9.81
@@ -58,7 +58,7 @@ def _random_state(rng):
 def test_quat_exp_mul_series_and_exact_branches_match_scipy():
     """q (x) Exp(r) against SciPy for rotations below SMALL_ANGLE2 (the series: an IMU
     sample's, an update's) and above it (sqrt, cos, sin), both sides of the switch: within a
-    few ulps, and a unit quaternion out."""
+    few ulps, and a unit quaternion out (also from a q that is not unit)."""
     rng = np.random.default_rng(3)
     edge = math.sqrt(SMALL_ANGLE2)
     for mag in (0.0, 1e-9, 1e-4, 0.01, edge * (1 - 1e-12), edge * (1 + 1e-12), 0.3, 2.0):
@@ -71,6 +71,8 @@ def test_quat_exp_mul_series_and_exact_branches_match_scipy():
             quat_exp_mul(q, r[0], r[1], r[2], out)
             same_quat(out, quat_mul_exp(q, r), 4e-16)
             assert abs(np.linalg.norm(out) - 1.0) < 4e-16
+            quat_exp_mul(1.5 * q, r[0], r[1], r[2], out)  # not unit: normalised exactly
+            same_quat(out, quat_mul_exp(q, r), 4e-16)
 
 
 def test_predict_matches_a_dense_numpy_version():
@@ -310,6 +312,46 @@ def test_delayed_fusion_equals_fusing_at_the_measurement_time():
     assert not np.array_equal(ea, eb)
     np.testing.assert_allclose(ea[same], eb[same], rtol=0, atol=1e-10)
     assert np.abs(ea[~same] - eb[~same]).max() > 1e-8  # the others do differ
+
+
+@njit
+def _estimates(s, xs, out, force):
+    xh = np.zeros(13)
+    f = np.zeros(3)
+    for k in range(xs.shape[0]):
+        sense(s, k, xs[k], xh)
+        specific_force(s, f)
+        for c in range(13):
+            out[k, c] = xh[c]
+        for c in range(3):
+            force[k, c] = f[c]
+
+
+@pytest.mark.parametrize("kind", ["ekf", "complementary"])
+def test_output_predictor_off_changes_nothing_read_at_ticks(kind):
+    """reads_only_at_ticks: with reads every 10, 5, 20 steps and the filter every 5 the output
+    predictor goes off, and the estimate at every filter tick, the rates and the specific
+    force at every step are bit for bit those with it on; between ticks p, v, q are held.
+    A read every 2 steps keeps it on."""
+    n = 2000
+    xs = np.zeros((n, 13))
+    x0 = np.zeros(13)
+    x0[2], x0[6] = 5.0, 1.0
+    _truth(n, DT, G, x0, xs)
+    cfg = C.parse({"preset": "mocap"}, {"kind": kind})
+    on, off = build(cfg, DT, 3, xs[0], G), build(cfg, DT, 3, xs[0], G)
+    assert on.icfg[I_N_EST] == 5 and on.icfg[I_OUT] == 1
+    assert not reads_only_at_ticks(on, 10, 2, 20) and on.icfg[I_OUT] == 1
+    assert reads_only_at_ticks(off, 10, 5, 20) and off.icfg[I_OUT] == 0
+    (ea, fa), (eb, fb) = [(np.zeros((n, 13)), np.zeros((n, 3))) for _ in range(2)]
+    _estimates(on, xs, ea, fa)
+    _estimates(off, xs, eb, fb)
+    tick = np.arange(n) % 5 == 0
+    assert np.array_equal(ea[tick], eb[tick])
+    assert np.array_equal(ea[:, 10:13], eb[:, 10:13]) and np.array_equal(fa, fb)
+    assert not np.array_equal(ea[~tick, 0:10], eb[~tick, 0:10])  # the predictor did move them
+    held = np.flatnonzero(~tick)
+    assert np.array_equal(eb[held, 0:10], eb[held - held % 5, 0:10])
 
 
 def test_complementary_filter_tracks():

@@ -17,7 +17,8 @@ Propagation with the period's IMU average (gyro w_m, accel f_m) over T, at every
 
 with A[dp, dv] = I, A[dv, dtheta] = -R [a]x, A[dv, db_a] = -R, A[dtheta, dtheta] = -[w]x,
 A[dtheta, db_g] = -I (s: the IMU's noise densities and bias walks, times ``noise_scale``).
-F P F^T is evaluated block by block (A is sparse: about 800 multiply-adds, not 6750).
+F P F^T is evaluated block by block (A is sparse: about 600 multiply-adds, not 6750; the bias
+rows' first nine columns mirrored from the bias columns).
 
 Updates (sequential scalar updates, equal to the batch update for a diagonal R): position
 (H = [I 0 0 0 0]), velocity (H = [0 I 0 0 0]) and heading psi = atan2(R10, R00),
@@ -85,7 +86,8 @@ def quat_exp_mul(q, rx, ry, rz, out):
     Exp(r) = [cos(|r|/2), sin(|r|/2) r / |r|]; for |r|^2 < SMALL_ANGLE2 (|r| < 0.05 rad: an
     IMU sample's rotation below 50 rad/s at 1 kHz, every update's correction) both by their
     series in |r|^2 to the |r|^6 term, no sqrt, sin or cos: the first term left out is below
-    (0.05)^8 / 10321920 = 4e-18, under half an ulp of 1 (tests/sensing/test_ekf.py)."""
+    (0.05)^8 / 10321920 = 4e-18, under half an ulp of 1 (tests/sensing/test_ekf.py). The norm:
+    by its first order when within 1e-8 of 1 (a unit q: always), else exactly."""
     t2 = rx * rx + ry * ry + rz * rz
     if t2 < SMALL_ANGLE2:
         c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0)))
@@ -99,7 +101,10 @@ def quat_exp_mul(q, rx, ry, rz, out):
     n1 = q0 * d1 + q1 * c + q2 * d3 - q3 * d2
     n2 = q0 * d2 - q1 * d3 + q2 * c + q3 * d1
     n3 = q0 * d3 + q1 * d2 - q2 * d1 + q3 * c
-    inv = 1.0 / np.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+    e = n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3 - 1.0
+    # 1 / sqrt(1 + e) = 1 - e / 2 + 3 e^2 / 8 - ...: for a unit q (|e| ~ 1e-16) the first
+    # order is exact to below 4e-17, without the sqrt and the division
+    inv = 1.0 - 0.5 * e if abs(e) < 1e-8 else 1.0 / np.sqrt(1.0 + e)
     out[0], out[1], out[2], out[3] = n0 * inv, n1 * inv, n2 * inv, n3 * inv
 
 
@@ -163,18 +168,20 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
             s3 += c2 * p8
             Po[3 + r, c] = Pi[3 + r, c] + T * s1
             Po[6 + r, c] = Pi[6 + r, c] + T * (s3 - Pi[9 + r, c])
-    for r in range(9, 15):
-        for c in range(15):
+    for r in range(9, 15):  # (the bias rows of A are zero: G = P there)
+        for c in range(9, 15):
             Po[r, c] = Pi[r, c]
     # Po = G F^T = G + T G A^T, column blocks (row by row, in place: each row's new columns
-    # need only its own old values)
+    # need only its own old values); rows 0-8 only: the bias rows' columns 0-8 are the bias
+    # columns' rows 0-8 mirrored (Po is symmetric, and G A^T has zero bias columns, so those
+    # are G's, final after the first pass)
     m10, m11, m12 = M1[0], M1[1], M1[2]
     m13, m14, m15 = M1[3], M1[4], M1[5]
     m16, m17, m18 = M1[6], M1[7], M1[8]
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
     m31, m32, m35 = M3[1], M3[2], M3[5]
     m33, m36, m37 = M3[3], M3[6], M3[7]
-    for r in range(15):
+    for r in range(9):
         g0, g1, g2 = Po[r, 3], Po[r, 4], Po[r, 5]
         h0, h1, h2 = Po[r, 6], Po[r, 7], Po[r, 8]
         e0, e1, e2 = Po[r, 12], Po[r, 13], Po[r, 14]
@@ -188,6 +195,9 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
         Po[r, 6] += T * (h0 * 0.0 + h1 * m31 + h2 * m32 - Po[r, 9])
         Po[r, 7] += T * (h0 * m33 + h1 * 0.0 + h2 * m35 - Po[r, 10])
         Po[r, 8] += T * (h0 * m36 + h1 * m37 + h2 * 0.0 - Po[r, 11])
+    for r in range(9, 15):
+        for c in range(9):
+            Po[r, c] = Po[c, r]
     for a in range(3):
         Po[3 + a, 3 + a] += qn[1] * T
         Po[6 + a, 6 + a] += qn[0] * T

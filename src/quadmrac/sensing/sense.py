@@ -7,7 +7,8 @@ and the estimator of ``s.icfg[I_EST]``, and writes into ``xhat`` (13) the state 
 - ``truth``: x itself (the sensors still run and their measurements are logged);
 - ``ekf``: the error-state EKF of :mod:`quadmrac.sensing.ekf` (p, v, q estimates; body rates
   = gyro - estimated bias), at its own rate, carried by the output predictor at every IMU
-  sample, held between IMU samples;
+  sample, held between IMU samples (a runner that reads the estimate only at estimator ticks
+  may turn the output predictor off, :func:`reads_only_at_ticks`: the flight loop does);
 - ``complementary``: the fixed-gain filter of :mod:`quadmrac.sensing.complementary`.
 
 :func:`make_sensing` builds the :class:`~quadmrac.sensing.sensors.Sensing` arrays of one
@@ -74,6 +75,7 @@ from .sensors import (
     I_N_POS,
     I_N_WALK,
     I_ON,
+    I_OUT,
     I_SEED,
     I_VEL,
     K_FREE,
@@ -154,6 +156,7 @@ def build(cfg: C.SensingConfig, dt: float, seed: int, x0, g: float = 9.81) -> Se
     ic[I_ON], ic[I_EST], ic[I_N_IMU] = 1, KINDS[cfg.estimator], n_imu
     ic[I_N_POS], ic[I_D_POS], ic[I_VEL] = n_pos, d_pos, int(pos.velocity_sigma_m_s > 0)
     ic[I_N_HDG], ic[I_D_HDG], ic[I_N_EST], ic[I_N_WALK] = n_hdg, d_hdg, n_est, n_walk
+    ic[I_OUT] = 1
     ic[I_SEED] = np.int64(seed) if seed < 2 ** 63 else np.int64(seed - 2 ** 64)
     ss = np.random.SeedSequence([int(seed), 18])
     rng = ss.generate_state(N_STREAMS + 1, np.uint64)
@@ -206,7 +209,7 @@ def sense(s, k, x, xhat):
                 ekf_step(s, k)
             else:
                 cf_step(s, k)
-        else:
+        elif s.icfg[I_OUT] != 0:
             output_predict(s)
         out = est[E_OUT:E_OUT + N_X]
         for a in range(10):
@@ -218,6 +221,25 @@ def sense(s, k, x, xhat):
                 est[E_F + a] += al * (st[S_IMU + 3 + a] - out[X_BA + a] - est[E_F + a])
     for c in range(13):
         xhat[c] = est[E_XHAT + c]
+
+
+@compiled
+def reads_only_at_ticks(s, every_a, every_b, every_c):
+    """Turn the output predictor off (``icfg[I_OUT] = 0``) when the estimate is read only every
+    ``every_a``, ``every_b`` and ``every_c`` plant steps (0: never) and each is a multiple of the
+    estimator's period: then every read falls on an estimator tick, where the output state is
+    the filter's own, and what the predictor carried between ticks is never read (the flight
+    loop: its laws' and log's periods). The estimate read at a tick, the rates and the filtered
+    specific force are unchanged; between ticks ``xhat`` then holds p, v, q of the last tick.
+    Returns whether it turned it off."""
+    n = s.icfg[I_N_EST]
+    if s.icfg[I_ON] == 0 or n <= 0:
+        return False
+    for e in (every_a, every_b, every_c):
+        if e != 0 and e % n != 0:
+            return False
+    s.icfg[I_OUT] = 0
+    return True
 
 
 @compiled

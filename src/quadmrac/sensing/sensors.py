@@ -53,7 +53,8 @@ N_CFG = 28
 # icfg (int64)
 I_ON, I_EST, I_N_IMU, I_N_POS, I_D_POS, I_VEL, I_N_HDG, I_D_HDG, I_SEED, I_N_EST = range(10)
 I_N_WALK = 10  # IMU samples per bias-walk step
-N_ICFG = 11
+I_OUT = 11  # 1: the output predictor runs between estimator ticks; 0: nobody reads it (below)
+N_ICFG = 12
 WALK_DT = 0.01  # [s]: the biases walk every 10 ms (held in between: they are slow)
 EST_TRUTH, EST_EKF, EST_COMPLEMENTARY = 0, 1, 2
 # state (float): true biases, the truth at the last IMU tick, the last IMU sample, a flag

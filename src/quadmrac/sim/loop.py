@@ -45,7 +45,7 @@ from ..control.allocation import allocate_into
 from ..control.law import (CMD_QD, CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, Law)
 from ..model.plant import N_STATE, controls_from_rotor_speeds, ground_effect_factor
-from ..sensing.sense import measurement_into, sense
+from ..sensing.sense import measurement_into, reads_only_at_ticks, sense
 from ..sensing.sensors import I_ON, Sensing
 from ..world.world import World, world_measure, world_rotors, world_step
 from .step import (CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, UNKNOWN_OUTPUT, advance,
@@ -86,6 +86,8 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
     wr = np.zeros(4)  # the rotor speeds the plant sees (= w without faults)
     xm = x.copy()
     estimating = sens.icfg[I_ON] != 0  # issue 18: the laws see the estimate (sensing/)
+    if estimating:  # read only at the laws' and the log's ticks: on filter ticks, if aligned
+        reads_only_at_ticks(sens, pos_every, att_every if has_att else 0, log_every)
     # the estimate and measurement logs have rows only for a flight with sensors (prepare)
     keep_est = log_xhat.shape[0] > 0
     keep_meas = estimating and log_meas.shape[0] > 0
@@ -225,6 +227,11 @@ def _noop_sense(s, k, x, xhat):  # a flight without the sensors of sensing/: nev
 
 
 @njit(cache=True)
+def _noop_reads(s, every_a, every_b, every_c):  # a flight without the sensors of sensing/
+    return False
+
+
+@njit(cache=True)
 def _noop_tick(law, x, ref, out):
     pass
 
@@ -286,12 +293,14 @@ def law_functions(position, attitude) -> dict:
 
 
 def sensing_functions(sensing: bool) -> dict:
-    """The sensors and estimator of sensing/ (``sense``, ``measurement_into``) for a loop whose
-    flights have them, else no-ops: a flight without them never compiles the EKF (issue 19:
-    compile what is flown)."""
+    """The sensors and estimator of sensing/ (``sense``, ``measurement_into``,
+    ``reads_only_at_ticks``) for a loop whose flights have them, else no-ops: a flight without
+    them never compiles the EKF (issue 19: compile what is flown)."""
     if sensing:
-        return {"sense": sense, "measurement_into": measurement_into}
-    return {"sense": _noop_sense, "measurement_into": _noop_log}
+        return {"sense": sense, "measurement_into": measurement_into,
+                "reads_only_at_ticks": reads_only_at_ticks}
+    return {"sense": _noop_sense, "measurement_into": _noop_log,
+            "reads_only_at_ticks": _noop_reads}
 
 
 def cache_name(prefix: str, position, attitude, functions: dict):
