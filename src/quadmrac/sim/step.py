@@ -42,7 +42,11 @@ steps/s against 0.51-0.55 M for the same loop written out (the call of the comma
 step cost most, the actuation next); with ``inline="always"`` (Numba IR inlining) it was 40 %
 slower (ab_speed, 3 rounds). Why the calls cost this much was not found (not the allocation
 or the divergence check alone; Numba's reference counting of the inlined tuple arguments is
-the suspect for the inlined form). The gym kernel and the RotorPy command call them.
+the suspect for the inlined form). Measured again after the plant step went runtime-free
+(2026-12-20, CPU time of the ``helical`` lqr flight, 5 rounds, load 5-10): the loop calling
+the bound command and :func:`actuate` took 1146-1173 ns per plant step against 375 for the
+written-out loop (3.1x); the command cannot be compiled without Numba's runtime (it
+allocates). The gym kernel and the RotorPy command call them.
 """
 
 from __future__ import annotations
