@@ -17,12 +17,15 @@ Propagation with the period's IMU average (gyro w_m, accel f_m) over T, at every
 
 with A[dp, dv] = I, A[dv, dtheta] = -R [a]x, A[dv, db_a] = -R, A[dtheta, dtheta] = -[w]x,
 A[dtheta, db_g] = -I (s: the IMU's noise densities and bias walks, times ``noise_scale``).
-F P F^T is evaluated block by block (A is sparse: about 800 multiply-adds, not 6750).
+F P F^T is evaluated block by block (A is sparse: about 600 multiply-adds, not 6750; the bias
+rows' first nine columns mirrored from the bias columns).
 
 Updates (sequential scalar updates, equal to the batch update for a diagonal R): position
 (H = [I 0 0 0 0]), velocity (H = [0 I 0 0 0]) and heading psi = atan2(R10, R00),
-H_theta = (R00 J[1] - R10 J[0]) / (R00^2 + R10^2) with J = d(R e1)/d(dtheta) = -R [e1]x; then
-the injection x <- x (+) dx (q <- q (x) Exp(dtheta)) and the reset P <- G P G^T with
+H_theta = (R00 J[1] - R10 J[0]) / (R00^2 + R10^2) with J = d(R e1)/d(dtheta) = -R [e1]x, on
+P's upper triangle; then, once for all the measurements of one filter tick (position and
+heading taken at the same time are one batch update, linearised at one nominal state), the
+injection x <- x (+) dx (q <- q (x) Exp(dtheta)) and the reset P <- G P G^T with
 G_theta = I - [dtheta / 2]x.
 
 Delayed measurements are fused at their own time, as PX4's EKF2 does with its buffers: the
@@ -73,13 +76,24 @@ E_U, E_ACC, E_DQ, E_NACC, E_OUT = 78, 84, 90, 94, 95  # the period's IMU average
 N_EST = 111  # the integrated rotation, the sample count, the output predictor's state
 
 
+SMALL_ANGLE2 = 2.5e-3  # [rad^2]: below, quat_exp_mul's cos and sin by their series
+
+
 @compiled
 def quat_exp_mul(q, rx, ry, rz, out):
-    """out = q (x) Exp(r), normalised (r a rotation vector; ``out`` may be ``q``)."""
-    th = np.sqrt(rx * rx + ry * ry + rz * rz)
-    if th < 1e-12:
-        c, k = 1.0, 0.5
+    """out = q (x) Exp(r), normalised (r a rotation vector; ``out`` may be ``q``).
+
+    Exp(r) = [cos(|r|/2), sin(|r|/2) r / |r|]; for |r|^2 < SMALL_ANGLE2 (|r| < 0.05 rad: an
+    IMU sample's rotation below 50 rad/s at 1 kHz, every update's correction) both by their
+    series in |r|^2 to the |r|^6 term, no sqrt, sin or cos: the first term left out is below
+    (0.05)^8 / 10321920 = 4e-18, under half an ulp of 1 (tests/sensing/test_ekf.py). The norm:
+    by its first order when within 1e-8 of 1 (a unit q: always), else exactly."""
+    t2 = rx * rx + ry * ry + rz * rz
+    if t2 < SMALL_ANGLE2:
+        c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 * (1.0 / 46080.0)))
+        k = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0 - t2 * (1.0 / 645120.0)))
     else:
+        th = np.sqrt(t2)
         c, k = np.cos(0.5 * th), np.sin(0.5 * th) / th
     d1, d2, d3 = k * rx, k * ry, k * rz
     q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
@@ -87,8 +101,11 @@ def quat_exp_mul(q, rx, ry, rz, out):
     n1 = q0 * d1 + q1 * c + q2 * d3 - q3 * d2
     n2 = q0 * d2 - q1 * d3 + q2 * c + q3 * d1
     n3 = q0 * d3 + q1 * d2 - q2 * d1 + q3 * c
-    nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
-    out[0], out[1], out[2], out[3] = n0 / nn, n1 / nn, n2 / nn, n3 / nn
+    e = n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3 - 1.0
+    # 1 / sqrt(1 + e) = 1 - e / 2 + 3 e^2 / 8 - ...: for a unit q (|e| ~ 1e-16) the first
+    # order is exact to below 4e-17, without the sqrt and the division
+    inv = 1.0 - 0.5 * e if abs(e) < 1e-8 else 1.0 / np.sqrt(1.0 + e)
+    out[0], out[1], out[2], out[3] = n0 * inv, n1 * inv, n2 * inv, n3 * inv
 
 
 @compiled
@@ -151,18 +168,20 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
             s3 += c2 * p8
             Po[3 + r, c] = Pi[3 + r, c] + T * s1
             Po[6 + r, c] = Pi[6 + r, c] + T * (s3 - Pi[9 + r, c])
-    for r in range(9, 15):
-        for c in range(15):
+    for r in range(9, 15):  # (the bias rows of A are zero: G = P there)
+        for c in range(9, 15):
             Po[r, c] = Pi[r, c]
     # Po = G F^T = G + T G A^T, column blocks (row by row, in place: each row's new columns
-    # need only its own old values)
+    # need only its own old values); rows 0-8 only: the bias rows' columns 0-8 are the bias
+    # columns' rows 0-8 mirrored (Po is symmetric, and G A^T has zero bias columns, so those
+    # are G's, final after the first pass)
     m10, m11, m12 = M1[0], M1[1], M1[2]
     m13, m14, m15 = M1[3], M1[4], M1[5]
     m16, m17, m18 = M1[6], M1[7], M1[8]
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
     m31, m32, m35 = M3[1], M3[2], M3[5]
     m33, m36, m37 = M3[3], M3[6], M3[7]
-    for r in range(15):
+    for r in range(9):
         g0, g1, g2 = Po[r, 3], Po[r, 4], Po[r, 5]
         h0, h1, h2 = Po[r, 6], Po[r, 7], Po[r, 8]
         e0, e1, e2 = Po[r, 12], Po[r, 13], Po[r, 14]
@@ -176,6 +195,9 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
         Po[r, 6] += T * (h0 * 0.0 + h1 * m31 + h2 * m32 - Po[r, 9])
         Po[r, 7] += T * (h0 * m33 + h1 * 0.0 + h2 * m35 - Po[r, 10])
         Po[r, 8] += T * (h0 * m36 + h1 * m37 + h2 * 0.0 - Po[r, 11])
+    for r in range(9, 15):
+        for c in range(9):
+            Po[r, c] = Po[c, r]
     for a in range(3):
         Po[3 + a, 3 + a] += qn[1] * T
         Po[6 + a, 6 + a] += qn[0] * T
@@ -185,23 +207,25 @@ def predict(xi, Pi, u, T, qn, g, xo, Po, w):
 
 @compiled
 def _apply(P, dx, ph, S, y):
-    """dx += K y, P -= K (P h)^T with K = P h / S (P symmetric: the upper triangle, mirrored)."""
+    """dx += K y, P -= K (P h)^T with K = P h / S, on P's upper triangle only (P is
+    symmetric: the updates read and write the upper triangle, :func:`inject` mirrors it)."""
     inv = 1.0 / S
     for a in range(15):
         ka = ph[a] * inv
         dx[a] += ka * y
         for b in range(a, 15):
-            v = P[a, b] - ka * ph[b]
-            P[a, b] = v
-            P[b, a] = v
+            P[a, b] -= ka * ph[b]
 
 
 @compiled
 def update_axis(x, P, dx, i, z, r, ph):
     """Scalar update of error-state component i (< 6: p or v) with measurement z of
-    nominal x[i], variance r (``dx`` accumulates the error-state estimate; ``ph`` work)."""
-    for a in range(15):
+    nominal x[i], variance r (``dx`` accumulates the error-state estimate; ``ph`` work; P's
+    upper triangle)."""
+    for a in range(i):
         ph[a] = P[a, i]
+    for a in range(i, 15):
+        ph[a] = P[i, a]
     S = ph[i] + r
     _apply(P, dx, ph, S, z - x[i] - dx[i])
 
@@ -209,13 +233,17 @@ def update_axis(x, P, dx, i, z, r, ph):
 @compiled
 def update_yaw(x, P, dx, z, r, ph, R):
     """Scalar update with a heading measurement z [rad] of variance r (module docstring;
-    ``R``: work space, 9)."""
+    ``R``: work space, 9; P's upper triangle)."""
     rot(x[X_Q:X_Q + 4], R)
     n = R[0] * R[0] + R[3] * R[3]
     h1 = (R[3] * R[2] - R[0] * R[5]) / n
     h2 = (R[0] * R[4] - R[3] * R[1]) / n
-    for a in range(15):
+    for a in range(7):
         ph[a] = P[a, 7] * h1 + P[a, 8] * h2
+    ph[7] = P[7, 7] * h1 + P[7, 8] * h2
+    ph[8] = P[7, 8] * h1 + P[8, 8] * h2
+    for a in range(9, 15):
+        ph[a] = P[7, a] * h1 + P[8, a] * h2
     S = h1 * ph[7] + h2 * ph[8] + r
     _apply(P, dx, ph, S, wrap(z - yaw_of(x[6], x[7], x[8], x[9]) - h1 * dx[7] - h2 * dx[8]))
 
@@ -223,7 +251,10 @@ def update_yaw(x, P, dx, z, r, ph, R):
 @compiled
 def inject(x, P, dx):
     """x <- x (+) dx, P <- G P G^T (G_theta = I - [dtheta/2]x), P symmetrised, dx <- 0.
-    P must be exactly symmetric on entry, as :func:`_apply` leaves it."""
+    P's upper triangle is read (the updates leave the lower one stale): mirrored first."""
+    for a in range(15):
+        for b in range(a + 1, 15):
+            P[b, a] = P[a, b]
     for a in range(3):
         x[X_P + a] += dx[a]
         x[X_V + a] += dx[3 + a]
@@ -242,7 +273,7 @@ def inject(x, P, dx):
         P[r, 7] = -t3 * a0 + a1 + t1 * a2
         P[r, 8] = t2 * a0 - t1 * a1 + a2
     # symmetrise: only the theta rows and columns can differ (P is exactly symmetric after
-    # _apply, and G touches nothing else)
+    # the mirror, and G touches nothing else)
     for a in range(15):
         for b in range(6, 9):
             if a < b or a > 8:
@@ -254,7 +285,8 @@ def inject(x, P, dx):
 
 @compiled
 def fuse(s, x, P, row):
-    """Fuse ``pend`` row ``row`` (position [and velocity], or heading) into (x, P)."""
+    """Fuse ``pend`` row ``row`` (position [and velocity], or heading) into the error state
+    ``est[E_DX:]`` and P's upper triangle; :func:`inject` ends the tick's updates."""
     cfg, pend, est = s.cfg, s.pend, s.est
     dx = est[E_DX:E_DX + 15]
     ph = est[E_PH:E_PH + 15]
@@ -266,7 +298,6 @@ def fuse(s, x, P, row):
                 update_axis(x, P, dx, 3 + a, pend[row, 6 + a], cfg[C_R_VEL], ph)
     else:
         update_yaw(x, P, dx, pend[row, 3], cfg[C_R_HDG], ph, est[E_W:E_W + 9])
-    inject(x, P, dx)
 
 
 @compiled
@@ -303,6 +334,7 @@ def ekf_step(s, k):
             if jj > jm:
                 predict(rx[(jj - 1) % n], rP[(jj - 1) % n], ru[sl], T, qn, g, rx[sl], rP[sl],
                         wk)
+            fused = False
             for kind in (K_POS, K_HDG):  # a fixed order for measurements of one time
                 for r in range(pend.shape[0]):
                     if (pend[r, 2] == kind and pend[r, 0] <= k
@@ -310,6 +342,9 @@ def ekf_step(s, k):
                         fuse(s, rx[sl], rP[sl], r)
                         deliver(s, k, r)
                         pend[r, 2] = K_FREE
+                        fused = True
+            if fused:  # one injection for all the updates of this tick
+                inject(rx[sl], rP[sl], est[E_DX:E_DX + 15])
     est[E_J] = j
     for a in range(N_X):
         est[E_OUT + a] = rx[slot, a]
