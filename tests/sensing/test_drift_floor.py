@@ -47,15 +47,17 @@ def test_the_expected_floor_against_seeded_draws():
 
 
 def test_a_vio_flight_carries_its_drift():
-    # tuned indi on helical, vio and the EKF, seed 7 (a large drift: 4.9 cm settled RMS): the
-    # estimate's error is the drift plus 1.0 cm (the EKF's error without drift: docs/sensors.md),
-    # and the vehicle, tracking the estimate, is off by minus the drift plus 1.5 cm
+    # tuned indi on helical, vio and the EKF, on the seed of 0-19 with the largest drift (a
+    # draw well above the 3.07 cm floor, so that the drift dominates): the estimate's error is
+    # the drift plus 1.0 cm (the EKF's error without drift: docs/sensors.md), and the vehicle,
+    # tracking the estimate, is off by minus the drift plus 1.5-1.7 cm
     from quadmrac import load_scenario, simulate
     from quadmrac.analysis.metrics import flight_metrics
 
-    sc = load_scenario("helical").with_(sensing=VIO, seed=7)
+    seed = max(range(20), key=lambda s: drift_rms_m(VIO, 0.001, s, 5.0, 20.0))
+    sc = load_scenario("helical").with_(sensing=VIO, seed=seed)
     log = simulate(sc, "indi", duration=20.0, profile="tuned")
-    d, ts = drift_path(VIO, sc.dt, 7, 20.0)
+    d, ts = drift_path(VIO, sc.dt, seed, 20.0)
     k = log.t >= 5.0 - 1e-9
     dd = d[np.searchsorted(ts, log.t[k] + 1e-9, side="right") - 1]
 
@@ -64,9 +66,10 @@ def test_a_vio_flight_carries_its_drift():
 
     e = log.state_est[k, :3] - log.state[k, :3]
     track = log.state[k, :3] - log.pos_des[k]
-    assert rms(dd) == pytest.approx(drift_rms_m(VIO, sc.dt, 7, 5.0, 20.0), rel=1e-12)
-    assert 0.045 < rms(dd) < 0.053
-    assert rms(e - dd) < 0.25 * rms(dd)   # 0.21: the estimate follows p + d
-    assert rms(track + dd) < 0.35 * rms(dd)   # 0.30: the vehicle sits at p_des - d
+    assert rms(dd) == pytest.approx(drift_rms_m(VIO, sc.dt, seed, 5.0, 20.0), rel=1e-12)
+    assert rms(dd) > 1.3 * expected_floor_m(0.005, 25.0, 5.0, 20.0)
+    # (seed 2 of the polar-method draws: drift 4.49 cm, e - d 1.11 cm, track + d 1.66 cm)
+    assert rms(e - dd) < 0.015   # the estimate follows p + d, to the EKF's no-drift error
+    assert rms(track + dd) < 0.02   # the vehicle sits at p_des - d, to the no-drift error
     settled = flight_metrics(log, sc.params.w_max)["rmse_position_settled_m"]
     assert settled >= 0.98 * rms(dd)  # no law beats the drift
