@@ -56,6 +56,40 @@ def test_the_stamp_follows_the_imported_files_contents(tmp_path):
     assert source_stamp(a, pkg) == before
 
 
+def test_every_form_of_import_is_a_dependency(tmp_path):
+    """Aliases in a list, ``*``, a backslash continuation, a comment with parentheses inside
+    parenthesised names, a statement after ``;``, relative levels, imports in a function."""
+    pkg = _package(tmp_path, 1)
+    (pkg / "deep" / "er").mkdir(parents=True)
+    for f in ("deep/__init__.py", "deep/er/__init__.py", "deep/er/x.py", "d.py", "e.py",
+              "f.py", "g.py", "h.py", "i.py", "j.py", "k.py", "sub/s1.py", "sub/s2.py",
+              "unused.py"):
+        (pkg / f).write_text("")
+    (pkg / "sub" / "m.py").write_text(textwrap.dedent("""\
+        from .. import b
+        from ..c import (
+            C1,  # a comment (with parentheses)
+            C2 as c2,
+        )
+        import pkg.d as dd, pkg.e as ee
+        from . import s1, s2 as t
+        def f():
+            from ..deep.er import x
+            import pkg.f
+        from ..g import *
+        from pkg import h \\
+            , i
+        y = 0  # a comment that ends in a backslash continues nothing \\
+        v = 1; from pkg import j
+        from pkg import (unused_name,  # (k)
+                         k)
+        """))
+    deps = {str(p.relative_to(pkg)) for p in dependencies(pkg / "sub" / "m.py", pkg)}
+    assert deps == {"sub/m.py", "b.py", "c.py", "d.py", "e.py", "sub/s1.py", "sub/s2.py",
+                    "deep/er/x.py", "f.py", "g.py", "h.py", "i.py", "j.py", "k.py",
+                    "__init__.py"}  # (``unused_name``: an attribute of pkg, its __init__)
+
+
 RUN = """\
 import sys
 from pathlib import Path
@@ -110,6 +144,8 @@ def test_kernels_named_for_another_package_version_are_deleted(tmp_path):
         (tmp_path / n).write_bytes(b"")
     assert loop.prune_stale([str(tmp_path)]) == 4
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([names[0], names[1], names[5]])
+    # a folder that is not there (deleted by another process meanwhile) or not a folder
+    assert loop.prune_stale([str(tmp_path / "gone"), str(tmp_path / names[0]), None]) == 0
 
 
 def test_a_kernel_name_carries_the_package_digest():

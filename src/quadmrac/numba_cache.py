@@ -33,7 +33,8 @@ __all__ = ["njit", "prange", "PackageLocator", "cache_folder", "dependencies", "
 
 PACKAGE = Path(__file__).resolve().parent
 # Numba's base of cache implementations, whose class attribute lists the locators to try
-# (``CacheImpl`` since Numba 0.6x, ``_CacheImpl`` before)
+# (``CacheImpl`` from 0.59, the pyproject's lower bound, to 0.68 at least, whose locators
+# changed names: none is named here; ``_CacheImpl``: a fallback for a rename)
 _IMPL = getattr(caching, "CacheImpl", None) or caching._CacheImpl
 
 
@@ -46,29 +47,45 @@ def _module_file(root: Path, parts: list[str]) -> Path | None:
     return None
 
 
-# ``from X import names`` (names in parentheses may span lines) and ``import X, Y``: read with
-# a regular expression, not parsed (a process reads about 50 files for its stamps; parsing
-# them cost 0.3-1 s of start-up). An import written in a docstring counts too: a recompile
-# too many, never one too few.
-_FROM = re.compile(r"^[ \t]*from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]*)", re.M)
-_IMPORT = re.compile(r"^[ \t]*import[ \t]+([\w.]+(?:[ \t]*,[ \t]*[\w.]+)*)", re.M)
+# ``from X import names`` (names in parentheses may span lines; ``*``: X itself) and
+# ``import X as Y, Z``: read with regular expressions, not parsed (a process reads about 50
+# files for its stamps; parsing them cost 0.3-1 s of start-up), once the comments are dropped
+# (a backslash in a comment continues nothing) and the backslash continuations joined; a
+# statement may follow another after ``;``. An import written in a docstring counts too: a
+# recompile too many, never one too few.
+_CONTINUATION = re.compile(r"\\\r?\n")
+_COMMENT = re.compile(r"#[^\n]*")
+_FROM = re.compile(r"(?:^|;)[ \t]*from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]*(\([^)]*\)|[^\n;]*)",
+                   re.M)
+_IMPORT = re.compile(r"(?:^|;)[ \t]*import[ \t]+([^\n;]*)", re.M)
+_ALIAS = re.compile(r"\bas[ \t]+\w+")
 
 
 @functools.lru_cache(maxsize=None)
 def _imports(path: Path, root: Path, stamp: tuple) -> frozenset:
     """The files under ``root`` that the module at ``path`` imports, at module level or in a
     function (``stamp``: its size and mtime, so that an edited file is read again)."""
-    text = path.read_text(encoding="utf-8")
+    text = _CONTINUATION.sub(" ", _COMMENT.sub("", path.read_text(encoding="utf-8")))
     # the package the module sits in (for a package's __init__.py: that package)
     package = list(path.relative_to(root.parent).parts[:-1])
-    mods = [name.split(".") for m in _IMPORT.finditer(text) for name in
-            re.split(r"[ \t]*,[ \t]*", m.group(1))]
+    mods = [name.split(".") for m in _IMPORT.finditer(text)
+            for name in (_ALIAS.sub("", part).strip() for part in m.group(1).split(","))
+            if re.fullmatch(r"[\w.]+", name)]
     for m in _FROM.finditer(text):
         spec = m.group(1)
         level = len(spec) - len(spec.lstrip("."))
         base = package[:len(package) - (level - 1)] if level else []
         mod = base + [p for p in spec.lstrip(".").split(".") if p]
-        for name in re.findall(r"[A-Za-z_]\w*", re.sub(r"\bas[ \t]+\w+", "", m.group(2))):
+        if not mod or mod[0] != root.name:
+            continue  # not the package's: no file of it to look for
+        target = _module_file(root, mod)
+        if target is not None and target.name != "__init__.py":
+            mods.append(mod)  # a module's names are not submodules: no file to look for
+            continue
+        names = _ALIAS.sub("", m.group(2))
+        if "*" in names:
+            mods.append(mod)
+        for name in re.findall(r"[A-Za-z_]\w*", names):
             # ``from pkg import sub``: the submodule when it is one, else pkg itself
             mods.append(mod + [name] if _module_file(root, mod + [name]) else mod)
     out = set()
