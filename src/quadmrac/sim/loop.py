@@ -340,9 +340,13 @@ def prune_stale(folders=None) -> int:
         folders = {numba_cache.cache_folder(_PACKAGE / f) for f in _SPECIALISED}
     current, n = _package_digest(), 0
     for folder in folders:
-        if folder is None or not os.path.isdir(folder):
+        if folder is None:
             continue
-        for entry in os.scandir(folder):
+        try:
+            entries = list(os.scandir(folder))
+        except OSError:  # not there (yet, or deleted meanwhile by another process) or unreadable
+            continue
+        for entry in entries:
             m = _KERNEL_FILE.match(entry.name)
             if m and m.group(1) != current:
                 try:
