@@ -36,7 +36,10 @@ derivations (docs/paper-map.md, "The tuned profile"):
    (the 40 rad/s model's low-frequency lag); the feed-forward m a_d is taken that far ahead,
    m (a_d + tau j_d), i.e. r gains tau j_d / wn_p^2 (:func:`level_cfg`). The reference
    model's output then leads the path by tau j_d / wn_p^2 (1.2 mm on the helix) and the
-   vehicle, a lag behind it, flies on the path.
+   vehicle, a lag behind it, flies on the path (so the logged model-following error,
+   ``rmse_model_following_m``, carries that lead). The laws whose force comes from r (mrac,
+   nnmrac-offline / online, nnmrac-lyap) get the lead; lqr's feed-forward is m a_d + Cd v_d
+   of the path, not r: its control has no lead, only its logged reference model does.
 """
 
 from __future__ import annotations
