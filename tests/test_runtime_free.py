@@ -1,5 +1,6 @@
 """The kernels compiled without Numba's runtime (``_nrt=False``: the plant step,
-``model.plant.kernel``, and all of sensing/, ``sensing.sensors.compiled``) skip reference
+``model.plant.kernel``, the world's and the allocation's steps, the cascade step of sim/step.py
+and its command made by ``bind``, and all of sensing/, ``sensing.sensors.compiled``) skip reference
 counting, which is safe only while none of them hands an array back to a caller compiled with
 the runtime (it would release a reference it was never given: a double free) and the flights'
 arrays are freed exactly once (the runtime's own counts balance)."""
@@ -24,8 +25,13 @@ def _runtime_free_functions():
         tree = ast.parse(inspect.getsource(mod))
         for fn in tree.body:
             obj = getattr(mod, getattr(fn, "name", ""), None)
-            if getattr(obj, "targetoptions", {}).get("_nrt") is False:
+            if getattr(obj, "targetoptions", {}).get("_nrt") is False or (
+                    (info.name, getattr(fn, "name", "")) in BOUND):
                 yield mod, fn
+
+
+# plain functions compiled without the runtime per stack (sim.step.bind: the command)
+BOUND = {("quadmrac.sim.step", "_command_py")}
 
 
 def test_no_runtime_free_function_returns_an_array():
@@ -50,7 +56,8 @@ def test_no_runtime_free_function_returns_an_array():
                     isinstance(node.value, ast.Tuple)
                     and any(isinstance(e, ast.Name) for e in node.value.elts))
                 assert not (bare and names & arrays), (mod.__name__, fn.name)
-    assert {"quadmrac.model.plant", "quadmrac.sensing.ekf", "quadmrac.sensing.sense"} <= seen
+    assert {"quadmrac.model.plant", "quadmrac.sensing.ekf", "quadmrac.sensing.sense",
+            "quadmrac.sim.step", "quadmrac.world.world", "quadmrac.control.allocation"} <= seen
 
 
 def test_ideal_flights_and_batches_free_their_arrays_exactly_once():

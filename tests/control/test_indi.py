@@ -99,7 +99,8 @@ def test_one_tick_by_hand():
     b0 = indi.butterworth2(30.0, TS)[0]
     t_c = p.m * (p.g - b0 * dv / TS - g_.kv[2] * dv)
     mu_x = p.Jxx * (-g_.kw[0] * dw - b0 * dw / TS)
-    u = controls_from_rotor_speeds(out[:4].copy(), p.to_array(), np.zeros(4))
+    u = np.zeros(4)
+    controls_from_rotor_speeds(out[:4].copy(), p.to_array(), u)
     assert u == pytest.approx([t_c, mu_x, 0.0, 0.0], abs=1e-12)
     names = indi.LOG_NAMES
     row = np.zeros(len(names))

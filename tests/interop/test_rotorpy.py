@@ -93,7 +93,8 @@ def test_mapped_layout_makes_rotorpys_wrench(qp, order):
         w_rp = rng.uniform(100.0, 0.9 * qp["rotor_speed_max"], 4)
         f, m = vehicle.compute_body_wrench(np.zeros(3), w_rp, np.zeros(3))
         u_rp = np.r_[f[2], m]
-        u = controls_from_rotor_speeds(w_rp[perm], p.to_array(), np.empty(4))
+        u = np.empty(4)
+        controls_from_rotor_speeds(w_rp[perm], p.to_array(), u)
         worst_u = max(worst_u, np.max(np.abs(u - u_rp)) / np.max(np.abs(u_rp)))
         worst_f = max(worst_f, np.max(np.abs(alloc @ u - qp["k_eta"] * w_rp ** 2))
                       / np.max(qp["k_eta"] * w_rp ** 2))

@@ -139,8 +139,9 @@ def test_a_dead_rotor_leaves_its_torque_imbalance():
     # rotor 1 only, dead: the moments are what rotor 1 no longer makes (eq. 18's rows)
     world = make_world(P.to_array(), env=env_array(Environment(faults=(Fault(1, "dead"),))))
     world_rotors(world, 0.0, w, out)
-    u0, u1 = controls_from_rotor_speeds(w, P.to_array(), np.zeros(4)), \
-        controls_from_rotor_speeds(out, P.to_array(), np.zeros(4))
+    u0, u1 = np.zeros(4), np.zeros(4)
+    controls_from_rotor_speeds(w, P.to_array(), u0)
+    controls_from_rotor_speeds(out, P.to_array(), u1)
     s1 = 400.0 ** 2
     assert u1 - u0 == pytest.approx([-P.b * s1, -P.b * P.l * s1, -P.b * P.l * s1, P.d * s1])
     # in flight: the roll rate starts to grow as that moment over inertia (the rotational

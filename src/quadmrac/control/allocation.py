@@ -39,7 +39,7 @@ import numpy as np
 from ..numba_cache import njit
 from ..model.params import P_B, P_D, P_L, P_WMAX, QuadrotorParams
 from .law import OUT_MOMENTS_PRIORITISED, OUT_ROTORS
-from ..model.plant import controls_from_rotor_speeds, rotor_speeds_from_controls
+from ..model.plant import controls_from_rotor_speeds, kernel, rotor_speeds_from_controls
 
 
 @njit(cache=True, inline="always")
@@ -72,7 +72,7 @@ def roll_pitch_projection(x, y, rho, b):
     return (bx if x >= 0.0 else -bx), (by if y >= 0.0 else -by)
 
 
-@njit(cache=True)
+@kernel
 def allocate_prioritised(u, p, w_out, u_out):
     """Rotor speeds (``w_out``, in [0, W_max]) for the demand ``u`` = [U1, U2, U3, U4] in the
     order roll/pitch, collective, yaw, and the achieved [U1..U4] (``u_out``). Returns True when
@@ -128,7 +128,7 @@ def allocate(u, params: QuadrotorParams | None = None):
     return w, ua
 
 
-@njit(cache=True)
+@kernel
 def allocate_into(last, u, w, p, back):
     """The loop's allocation step for the law that reaches the rotors (its ``output``
     ``last``): rotor speeds ``w`` from the demand ``u`` by eq. 18 (OUT_MOMENTS) or by

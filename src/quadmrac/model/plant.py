@@ -70,7 +70,7 @@ def ground_effect_factor(z, p):
     return 1.0 / (1.0 - p[P_GAMMA] * k * k)
 
 
-@njit(cache=True)
+@kernel
 def controls_from_rotor_speeds(w, p, out):
     """U = M W^2 (out of ground effect): the forward map of the rotors, inverse of eq. 18."""
     b, l, d = p[P_B], p[P_L], p[P_D]
@@ -79,10 +79,9 @@ def controls_from_rotor_speeds(w, p, out):
     out[1] = b * l * (s1 - s2 - s3 + s4)
     out[2] = b * l * (s1 + s2 - s3 - s4)
     out[3] = d * (-s1 + s2 - s3 + s4)
-    return out
 
 
-@njit(cache=True)
+@kernel
 def rotor_speeds_from_controls(u, p, out):
     """Allocation, eq. 18 without its 1/f_GE: W_i^2 from U, then W_i limited to [0, W_max]."""
     b, l, d, wmax = p[P_B], p[P_L], p[P_D], p[P_WMAX]
@@ -98,7 +97,6 @@ def rotor_speeds_from_controls(u, p, out):
         else:
             wi = np.sqrt(si)
             out[i] = wi if wi < wmax else wmax
-    return out
 
 
 @kernel
@@ -256,12 +254,15 @@ class Quadrotor:
 
     def allocate(self, u, params=None):
         """Rotor speeds [rad/s] for U = [U1..U4], limited to [0, W_max] (eq. 18)."""
-        return rotor_speeds_from_controls(_vec(u, 4, "U"), self._p(params), np.empty(4))
+        out = np.empty(4)
+        rotor_speeds_from_controls(_vec(u, 4, "U"), self._p(params), out)
+        return out
 
     def controls(self, rotor_speeds, params=None):
         """[U1..U4] that rotor speeds make out of ground effect (eq. 16 with f_GE = 1)."""
-        return controls_from_rotor_speeds(_vec(rotor_speeds, 4, "rotor_speeds"),
-                                          self._p(params), np.empty(4))
+        out = np.empty(4)
+        controls_from_rotor_speeds(_vec(rotor_speeds, 4, "rotor_speeds"), self._p(params), out)
+        return out
 
     def ground_effect(self, z: float, params=None) -> float:
         return ground_effect_factor(float(z), self._p(params))

@@ -17,10 +17,9 @@ prioritising allocation for a law that declares ``OUT_MOMENTS_PRIORITISED``; the
 goes back to the laws in the command vector, ``CMD_UACH``) -> rotor faults
 (the speeds the plant sees) -> world step (true parameters, disturbance and wind force and
 torque at t and x) -> log (if due: the true state at t and the inputs applied over
-[t, t + dt)) -> plant step -> divergence checks. The same sequence, as compiled functions, is
-:mod:`quadmrac.sim.step` (the Gymnasium kernel and the RotorPy adapter call it); this loop
-writes it out because calling those functions per plant step halved its speed (measured:
-sim/step.py's docstring), and shares their world flags and divergence reasons.
+[t, t + dt)) -> plant step -> divergence checks. The step is :mod:`quadmrac.sim.step`'s
+(its command, bound per stack by :func:`kernels`, its actuate and advance), the one the
+Gymnasium kernel and the RotorPy adapter call; the loop adds the log.
 
 Divergence stops the flight and is a result: a non-finite state, an attitude flip (body z
 pointing below the horizon), a crash (touching the ground faster than ``CRASH_SPEED``) or a
@@ -42,15 +41,13 @@ import numpy as np
 
 from .. import numba_cache
 from ..numba_cache import njit, prange
-from ..control.allocation import allocate_into
-from ..control.law import (CMD_QD, CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
-                           OUT_MOMENTS_PRIORITISED, OUT_ROTORS, Law)
+from ..control.law import CMD_QD, CMD_WIDTH, OUT_ATTITUDE, Law
 from ..model.plant import N_STATE, controls_from_rotor_speeds, ground_effect_factor
 from ..sensing.sense import measurement_into, reads_only_at_ticks, sense
 from ..sensing.sensors import I_ON, Sensing
-from ..world.world import World, world_measure, world_rotors, world_step
-from .step import (CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, UNKNOWN_OUTPUT, advance,
-                   world_flags)
+from ..world.world import World
+from . import step
+from .step import CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, actuate, advance, world_flags
 
 __all__ = ["CRASH_SPEED", "DIVERGENCE_REASONS", "LOGS", "RUNAWAY_DISTANCE", "kernels"]
 
@@ -104,50 +101,14 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
     gives_qd = pos_law.output == OUT_ATTITUDE
     pos_per_log = log_every // pos_every
     for k in range(n_steps + 1):  # the last pass only logs the final state
-        due = False
-        if sensing:
-            world.buf[k % world.buf.shape[0]] = x
-        if estimating:
-            sense(sens, k, x, xm)
-        if k % pos_every == 0 or (has_att and k % att_every == 0):
-            if sensing:
-                world_measure(world, k, x, xm)
-            elif not estimating:
-                for c in range(N_STATE):
-                    xm[c] = x[c]
-        if k % pos_every == 0:
-            position_tick(pos_law, xm, ref[k // pos_every], pcmd)
-            if pos_law.output == OUT_ATTITUDE:
-                u[0] = pcmd[0]
-            elif pos_law.output == OUT_ROTORS:
-                w[:] = pcmd[:4]
-            elif (pos_law.output == OUT_MOMENTS
-                  or pos_law.output == OUT_MOMENTS_PRIORITISED):
-                u[:] = pcmd[:4]
-            else:
-                status = UNKNOWN_OUTPUT
-            due = True
-        if has_att and k % att_every == 0:
-            attitude_tick(att_law, xm, pcmd, acmd)
-            if att_law.output == OUT_ROTORS:
-                w[:] = acmd
-            elif (att_law.output == OUT_MOMENTS
-                  or att_law.output == OUT_MOMENTS_PRIORITISED):
-                u[1:4] = acmd[1:4]
-            else:
-                status = UNKNOWN_OUTPUT
-            due = True
-        if due:
-            # eq. 18 or the prioritising allocation (rotor-speed laws: u_cmd from w); the
-            # achieved U and whether it was limited go back to the laws in pcmd
-            allocate_into(last, u, w, p_nom, pcmd[CMD_UACH:CMD_WIDTH])
-            if not faulty:
-                for c in range(4):
-                    wr[c] = w[c]
-        if faulty:
-            world_rotors(world, k * dt, w, wr)
-        if not static:
-            world_step(world, k * dt, x, p, force, torque)
+        # sensors, the laws due and routing (sim/step.py's command), then allocation, rotor
+        # faults and the world step (its actuate)
+        pos_due = k % pos_every == 0
+        att_due = has_att and k % att_every == 0
+        status = command(world, sensing, k, x, xm, pos_law, att_law, pos_due, att_due, ref,
+                         k // pos_every, pcmd, acmd, u, w, sens)
+        actuate(pos_due or att_due, last, static, faulty, world, k * dt, x, p_nom, u, w, wr, p,
+                force, torque, pcmd)
         if k % log_every == 0:
             i = n_log
             log_x[i] = x
@@ -240,7 +201,7 @@ def _noop_tick(law, x, ref, out):
 # the names _fly_py and _fly_batch_py call, bound per stack by kernels() (these are never flown)
 position_tick = attitude_tick = _noop_tick
 position_log = attitude_log = _noop_log
-_fly = None
+command = _fly = None
 
 
 # ----- per-stack specialisation ----------------------------------------------------------------
@@ -379,7 +340,9 @@ def kernels(position, attitude, sensing: bool = True):
     key = tuple(fns[k] for k in sorted(fns))
     if key not in _KERNELS:
         name, cacheable = cache_name("_fly", position, attitude, fns)
-        fly = njit(cache=cacheable)(_rebind(_fly_py, name, **fns))
+        cmd = step.bind(_rebind, name, fns["position_tick"], fns["attitude_tick"], cacheable,
+                        fns["sense"])
+        fly = njit(cache=cacheable)(_rebind(_fly_py, name, command=cmd, **fns))
         batch = njit(cache=cacheable, parallel=True)(
             _rebind(_fly_batch_py, "_fly_batch" + name[4:], _fly=fly))
         _KERNELS[key] = (fly, batch)

@@ -1,9 +1,8 @@
 """One cascade step, written once: the compiled pieces every runner of the laws is made of.
 
-The Gymnasium kernel (:mod:`quadmrac.gym.kernels`) and the RotorPy adapter
-(:mod:`quadmrac.interop.rotorpy`) call these compiled functions in this order at plant step k
-(t = k dt); the flight loop (:mod:`quadmrac.sim.loop`) runs the same sequence written out in
-its own body (see "Speed" below) and shares :func:`world_flags`, the constants and the
+The flight loop (:mod:`quadmrac.sim.loop`), the Gymnasium kernel (:mod:`quadmrac.gym.kernels`)
+and the RotorPy adapter (:mod:`quadmrac.interop.rotorpy`) call these compiled functions in this
+order at plant step k (t = k dt), and share :func:`world_flags`, the constants and the
 divergence reasons:
 
 1. the command (:func:`bind` makes it for one stack's ticks): the sensors' delay line takes the
@@ -21,32 +20,48 @@ divergence reasons:
 4. :func:`advance`: the RK4 plant step into ``xn`` and the divergence checks; the state moves
    on to ``xn`` only if the flight goes on.
 
-Where the helpers of issue 18 plug in (here for the gym and RotorPy, and at the one matching
-call in ``sim/loop.py``'s ``_fly_py``: two call sites each, not one, because of the speed
-below):
+Where the helpers of issue 18 plug in (here, for every runner):
 
 - the state estimator (sensors + EKF, :func:`quadmrac.sensing.sense.sense`) is the call of
   ``sense`` in the command (its arguments: the Sensing, k, the true state x and the estimate
   xm), bound by :func:`bind`; the gym kernel passes its Sensing, the RotorPy adapter none;
 - the prioritising allocation that hands the achieved U back to the laws
   (:func:`quadmrac.control.allocation.allocate_into`, issue 18 item 3) is the call in
-  :func:`allocate` and the one in ``_fly_py``'s ``if due:`` block.
+  :func:`allocate`.
 
 :func:`world_flags` tells which world steps a flight needs (static, faulty, sensing), for the
 loop (compiled) and the gym (from Python) alike.
 
-Speed: the flight loop does not call these per plant step. Measured in one process, one
-``main`` flight with lqr on the loaded 2-core machine (benchmarks/ab_speed.py and probes,
-docs/benchmarks.md): the loop calling them as ordinary compiled functions flew 0.21-0.24 M
-steps/s against 0.51-0.55 M for the same loop written out (the call of the command every
-step cost most, the actuation next); with ``inline="always"`` (Numba IR inlining) it was 40 %
-slower (ab_speed, 3 rounds). Why the calls cost this much was not found (not the allocation
-or the divergence check alone; Numba's reference counting of the inlined tuple arguments is
-the suspect for the inlined form). Measured again after the plant step went runtime-free
-(2026-12-20, CPU time of the ``helical`` lqr flight, 5 rounds, load 5-10): the loop calling
-the bound command and :func:`actuate` took 1146-1173 ns per plant step against 375 for the
-written-out loop (3.1x); the command cannot be compiled without Numba's runtime (it
-allocates). The gym kernel and the RotorPy command call them.
+Speed: these are compiled without Numba's runtime (``_nrt=False``: :func:`measure`,
+:func:`route`, :func:`allocate`, :func:`actuate`, :func:`advance`, the command :func:`bind`
+makes, and what they call: the world's and the allocation's steps, ``model.plant.kernel``),
+and the command and :func:`actuate` are inlined into their caller by LLVM
+(``forceinline=True``). Before (2026-12-20), the flight loop wrote this sequence out, because
+calling the command and actuate (then compiled with the runtime) cost 1146-1173 ns of CPU
+time per plant step against 375 for the written-out loop (3.1x; lqr, ``helical``). The cause,
+measured in steps (the paper lqr ``helical`` flight, the compiled loop's time per plant step,
+best of 7 per round, the old and the new loop alternated, load 3.5-5.8 on 2 cores):
+
+1. Numba's reference counting at each call: a function compiled with the runtime increfs every
+   array of its arguments on entry and decrefs it on exit (the World's 8 arrays, the two
+   Laws', the Sensing's 9, x, xm, ref, the command vectors: about 30 arrays, 60 atomic
+   counts per call, every plant step). Compiled runtime-free: 307-431 ns against 212-283 for
+   the written-out loop (4 rounds);
+2. the call itself: the NamedTuple arguments are passed as their flattened fields (about 250
+   words per call), and LLVM did not inline the calls. With ``forceinline=True`` (LLVM's
+   ``alwaysinline``): CPU time per flight 276-302 ns per step against 324-375 for the
+   written-out loop (3 rounds): parity (the inlined form is no slower). The shipped form
+   (``python``-level figures of the whole ``simulate()`` call, CPU time, median of 7 per
+   round, 4 rounds, beside a test run: load 3.8-3.9): 390-443 ns against 381-505, round
+   ratios 0.88-1.07.
+
+A function called from a runtime-free one is compiled runtime-free too unless its own options
+say otherwise (Numba inherits the flag, ``CPUTargetOptions.finalize``), and the laws may
+allocate: the command calls each law's tick through a small function compiled with the runtime
+(``_nrt=True``: :func:`_with_runtime`; a law tick compiled without it fails to compile, or,
+returning an array to a caller with the runtime, frees it twice). ``inline="always"``
+(Numba's IR inlining into the loop, compiled with the runtime) was 40 % slower: it
+reference-counts the inlined arguments.
 """
 
 from __future__ import annotations
@@ -90,7 +105,7 @@ def world_flags(world):
     return static, faulty, env[E_SENS] != 0.0
 
 
-@njit(cache=True)
+@kernel
 def measure(world, sensing, k, x, xm):
     """What the laws see at step k into ``xm``: the sensors' delayed, noisy measurement, or the
     true state (the issue-12 sensors of the world). The issue-18 sensors and estimator
@@ -104,7 +119,7 @@ def measure(world, sensing, k, x, xm):
             xm[c] = x[c]
 
 
-@njit(cache=True)
+@kernel
 def route(kind, position, cmd, u, w):
     """Hand a law's output ``cmd`` on by its kind: a position law's thrust (its desired attitude
     stays in cmd for the attitude law), thrust and moments, or rotor speeds; an attitude law's
@@ -124,8 +139,10 @@ def route(kind, position, cmd, u, w):
 
 def _command_py(world, sensing, k, x, xm, pos_law, att_law, pos_due, att_due, ref, j, pcmd,
                 acmd, u, w, sens=None):
-    if sensing:
-        world.buf[k % world.buf.shape[0]] = x
+    if sensing:  # (an element loop: an array assignment would need the runtime)
+        row = world.buf[k % world.buf.shape[0]]
+        for c in range(N_STATE):
+            row[c] = x[c]
     estimating = False
     if sens is not None:  # issue 18: sensors and estimator every plant step (bind's `sense`)
         estimating = sens.icfg[I_ON] != 0
@@ -160,6 +177,40 @@ position_tick = attitude_tick = _noop_tick
 sense = _noop_sense
 
 
+def _tick_py(law, x, ref, out):
+    tick(law, x, ref, out)
+
+
+tick = _noop_tick  # the name _tick_py calls, bound per law by _with_runtime (never called)
+
+
+def _with_runtime(rebind, name: str, law_tick, cache: bool):
+    """A law's tick called through a function compiled with Numba's runtime: a function called
+    from a runtime-free one (the command) is compiled without the runtime too unless its own
+    options say otherwise (Numba's flags are inherited), and a law may allocate."""
+    if law_tick is _noop_tick:
+        return law_tick
+    return njit(cache=cache, _nrt=True, forceinline=False)(rebind(_tick_py, name,
+                                                                  tick=law_tick))
+
+
+def _sense_py(s, k, x, xhat):
+    estimator(s, k, x, xhat)
+
+
+estimator = _noop_sense  # the name _sense_py calls, bound by _not_inlined (never called)
+
+
+def _not_inlined(rebind, name: str, sense, cache: bool):
+    """The sensors and estimator called through a runtime-free function that LLVM does not
+    inline (``forceinline=False``, which the estimator's own compile inherits): the command is
+    inlined into its caller, and inlining the EKF too would only lengthen the compile."""
+    if sense is _noop_sense:
+        return sense
+    return njit(cache=cache, _nrt=False, forceinline=False)(rebind(_sense_py, name,
+                                                                   estimator=sense))
+
+
 def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True,
          sense=_noop_sense):
     """The command for one stack: the step's command with the stack's two compiled ticks bound
@@ -174,25 +225,24 @@ def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True,
     no-op default for a runner whose flights have none
     (:func:`quadmrac.sim.loop.sensing_functions`: compile the EKF only where it is flown).
     Its status: 0 or UNKNOWN_OUTPUT."""
-    return njit(cache=cache)(rebind(_command_py, "_command" + name,
-                                    position_tick=position_tick,
-                                    attitude_tick=attitude_tick, sense=sense))
+    return njit(cache=cache, _nrt=False, forceinline=True)(rebind(
+        _command_py, "_command" + name,
+        position_tick=_with_runtime(rebind, "_position_tick" + name, position_tick, cache),
+        attitude_tick=_with_runtime(rebind, "_attitude_tick" + name, attitude_tick, cache),
+        sense=_not_inlined(rebind, "_sense" + name, sense, cache)))
 
 
-@njit(cache=True)
+@kernel
 def allocate(last, p_nom, u, w, pcmd):
     """The rotor speeds ``w`` of the thrust and moments ``u`` (nominal parameters): eq. 18, or
     the prioritising allocation for a law that declares OUT_MOMENTS_PRIORITISED; for a law that
     commands rotor speeds, the ``u`` those speeds make. The achieved U and the limited flag go
-    back to the laws in the command vector ``pcmd`` (``CMD_UACH:CMD_WIDTH``) if it is
-    CMD_WIDTH long (:func:`quadmrac.control.allocation.allocate_into`)."""
-    if pcmd.shape[0] >= CMD_WIDTH:
-        allocate_into(last, u, w, p_nom, pcmd[CMD_UACH:CMD_WIDTH])
-    else:
-        allocate_into(last, u, w, p_nom, np.empty(CMD_WIDTH - CMD_UACH))
+    back to the laws in the command vector ``pcmd`` (``CMD_UACH:CMD_WIDTH``: it must be
+    CMD_WIDTH long; :func:`quadmrac.control.allocation.allocate_into`)."""
+    allocate_into(last, u, w, p_nom, pcmd[CMD_UACH:CMD_WIDTH])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, forceinline=True)
 def actuate(due, last, static, faulty, world, t, x, p_nom, u, w, wr, p, force, torque, pcmd):
     """After the laws (``due``: one ran): allocation (the achieved U into ``pcmd``), then what
     acts over the plant step from t: the rotor speeds ``wr`` the plant sees (faults), the true

@@ -29,8 +29,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..numba_cache import njit
 from .. import budget
+from ..model.plant import kernel
 from ..model.params import (P_CAP, P_CAQ, P_CAR, P_CDX, P_CDY, P_CDZ, P_DRAG, P_JXX, P_JYY,
                             P_JZZ, P_M)
 
@@ -163,7 +163,7 @@ def component_row(c) -> np.ndarray:
     return row
 
 
-@njit(cache=True)
+@kernel
 def world_params(p0, sched, t, p, env=None):
     """The true parameters at time t into ``p`` (section IV-C schedule when active, and a
     payload change from its time on)."""
@@ -192,7 +192,7 @@ def world_params(p0, sched, t, p, env=None):
     p[P_CAR] = p0[P_CAR] * ka
 
 
-@njit(cache=True)
+@kernel
 def world_step(world, t, x, p, force, torque):
     """Parameters, force and torque acting over the plant step starting at time t in state x."""
     world_params(world.p0, world.sched, t, p, world.env)
@@ -226,7 +226,7 @@ def world_step(world, t, x, p, force, torque):
             force[a] += p[P_DRAG] * p[P_CDX + a] * vw
 
 
-@njit(cache=True)
+@kernel
 def world_rotors(world, t, w, out):
     """The rotor speeds the plant sees for commanded ``w`` at time t under the faults of
     ``world.env``: a rotor with effectiveness e makes e times its thrust and torque (its speed
@@ -245,7 +245,7 @@ def world_rotors(world, t, w, out):
             out[i] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def world_measure(world, k, x, out):
     """What the sensors report at plant step k: the true state ``env[delay]`` steps ago (from
     ``world.buf``, which the loop fills) with Gaussian noise; the attitude turned by a small
