@@ -47,7 +47,8 @@ from ..sensing.sense import measurement_into, reads_only_at_ticks, sense
 from ..sensing.sensors import I_ON, Sensing
 from ..world.world import World
 from . import step
-from .step import CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, actuate, advance, world_flags
+from .step import (CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, _noop_sense, _noop_tick,
+                   actuate, advance, world_flags)
 
 __all__ = ["CRASH_SPEED", "DIVERGENCE_REASONS", "LOGS", "RUNAWAY_DISTANCE", "kernels"]
 
@@ -184,18 +185,8 @@ def _noop_log(law, row):
 
 
 @njit(cache=True)
-def _noop_sense(s, k, x, xhat):  # a flight without the sensors of sensing/: never called
-    pass
-
-
-@njit(cache=True)
 def _noop_reads(s, every_a, every_b, every_c):  # a flight without the sensors of sensing/
     return False
-
-
-@njit(cache=True)
-def _noop_tick(law, x, ref, out):
-    pass
 
 
 # the names _fly_py and _fly_batch_py call, bound per stack by kernels() (these are never flown)

@@ -51,7 +51,7 @@ best of 7 per round, the old and the new loop alternated, load 3.5-5.8 on 2 core
    words per call), and LLVM did not inline the calls. With ``forceinline=True`` (LLVM's
    ``alwaysinline``): CPU time per flight 276-302 ns per step against 324-375 for the
    written-out loop (3 rounds): parity (the inlined form is no slower). The shipped form
-   (``python``-level figures of the whole ``simulate()`` call, CPU time, median of 7 per
+   (CPU time of the whole ``simulate()`` call, median of 7 per
    round, 4 rounds, beside a test run: load 3.8-3.9): 390-443 ns against 381-505, round
    ratios 0.88-1.07.
 
