@@ -154,3 +154,12 @@ def test_a_kernel_name_carries_the_package_digest():
     name, cacheable = loop.cache_name("_fly", None, None, fns)
     assert cacheable and name.endswith("_" + loop._package_digest())
     assert loop._KERNEL_FILE.match(f"loop.{name}-1.py311.nbi")
+
+
+def test_a_users_locator_list_is_warned_of(monkeypatch):
+    import pytest
+    from numba.core import config
+    monkeypatch.setattr(config, "CACHE_LOCATOR_CLASSES", "InTreeCacheLocator", raising=False)
+    with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_LOCATOR_CLASSES is set"):
+        numba_cache.install()
+    assert numba_cache._IMPL._locator_classes.count(numba_cache.PackageLocator) == 1

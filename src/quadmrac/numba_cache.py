@@ -24,10 +24,11 @@ import functools
 import hashlib
 import os
 import re
+import warnings
 from pathlib import Path
 
 from numba import njit, prange
-from numba.core import caching
+from numba.core import caching, config
 
 __all__ = ["njit", "prange", "PackageLocator", "cache_folder", "dependencies", "source_stamp"]
 
@@ -185,10 +186,16 @@ def cache_folder(path) -> str | None:
 
 
 def install(locator=PackageLocator) -> None:
-    """Put ``locator`` first in Numba's cache locators (once)."""
+    """Put ``locator`` first in Numba's cache locators (once). Warns when the user's
+    ``NUMBA_CACHE_LOCATOR_CLASSES`` replaces Numba's list (and with it this locator)."""
     classes = _IMPL._locator_classes
     if locator not in classes:
         classes.insert(0, locator)
+    if getattr(config, "CACHE_LOCATOR_CLASSES", None):
+        warnings.warn("quadmrac: NUMBA_CACHE_LOCATOR_CLASSES is set, so the package's cache "
+                      "locator is not used: a cached compiled function is not compiled again "
+                      "when only a module it imports was edited (quadmrac/numba_cache.py)",
+                      RuntimeWarning, stacklevel=2)
 
 
 install()
