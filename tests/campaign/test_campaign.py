@@ -164,7 +164,7 @@ def test_each_loop_compiles_once_whatever_the_workers(tmp_path):
         assert p.returncode == 0, p.stderr
         errs.append(p.stderr)
     cold, warm = errs
-    assert cold.count("compiling the parallel flight loop for 'lqr'") == 1, cold
+    assert cold.count("compiling the flight loop for 'lqr'") == 1, cold
     assert ("quadmrac: compiling 1 flight loop (lqr; without sensors) on 2 workers, first time "
             "only") in cold.splitlines()[0]
     assert "compiling" not in warm, warm

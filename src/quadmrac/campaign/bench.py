@@ -50,18 +50,15 @@ def failure(m: dict, fail_rmse_m: float) -> str:
 
 
 def fly_batch(scenario, stack: str, profile: str, suite_name: str, fail_rmse_m: float,
-              flights: list[BenchFlight], numba_threads: int | None = None) -> list[dict]:
-    """Fly ``flights`` (one condition, trajectory and stack) in one simulate_batch. Pure."""
+              flights: list[BenchFlight], numba_threads: int | None = None,
+              sensing_loop: bool = False) -> list[dict]:
+    """Fly ``flights`` (one condition, trajectory and stack; :func:`.engine.fly_flights` of
+    ``numba_threads`` and ``sensing_loop``, which do not change the rows). Pure."""
     from ..analysis.experiments import _flatten
     from ..analysis.metrics import flight_metrics
-    from ..sim.simulate import simulate_batch
 
-    if numba_threads:
-        import numba
-
-        numba.set_num_threads(min(numba_threads, numba.config.NUMBA_NUM_THREADS))
     scenarios = [scenario.with_(seed=f.seed) for f in flights]
-    logs = simulate_batch(scenarios, stack, profile=profile)
+    logs = engine.fly_flights(scenarios, stack, profile, numba_threads, sensing_loop)
     rows = []
     for f, sc, log in zip(flights, scenarios, logs):
         m = flight_metrics(log, sc.params.w_max)

@@ -4,10 +4,14 @@ output folder's state and lock, signals.
 :func:`fly_tasks` runs a list of pure tasks (each returns the rows of one batch of flights) on
 a LocalCluster of ``workers`` processes, on a scheduler, or on a given client, and hands each
 finished batch's rows to ``write`` in the calling process (the only one that writes files).
-Each task names the flight loop it flies (stack, profile, sensors or not: one compiled kernel,
-:func:`quadmrac.sim.loop.kernels`); a loop the disk cache does not hold yet is compiled once,
-by one worker, before the flights that need it (:func:`compile_loop`), so the other workers
-load it from Numba's cache instead of each compiling it.
+Each task names the stack it flies; a stack's flights fly one compiled loop (with the sensors
+of sensing/ if any of them has them: :func:`sensing_loops`; on a local worker, one process per
+core, the single-flight loop: :func:`fly_flights`). A loop the disk cache does not hold yet is
+compiled once, by one worker, before the flights that need it (:func:`compile_loop`), so the
+other workers load it from Numba's cache instead of each compiling it; and before the loops,
+their parts (the shared plant, world and sensing functions; each stack's laws) are compiled
+as tasks of their own, so that no two workers compile the same function at once
+(:func:`_compile_tasks`).
 The local workers are forked from a server process that has imported what their tasks need
 (:func:`start_forkserver`, started early), rather than each started as a new interpreter.
 :func:`check_out_dir` is the state check of an output folder (a rerun must be of the same
@@ -123,29 +127,69 @@ def local_cluster(workers: int):
 
 
 # ----- the flight loops the tasks fly --------------------------------------------------------------
-def loop_key(stack: str, profile: str, scenario) -> tuple:
-    """What picks a flight's compiled loop: the stack, the profile, and whether the scenario
-    has the sensors of sensing/ (:func:`quadmrac.sim.loop.sensing_functions`)."""
-    return (stack, profile, getattr(scenario, "sensing", None) is not None)
+def senses(scenario) -> bool:
+    """Whether a scenario has the sensors of sensing/ (:func:`quadmrac.sim.loop.sensing_functions`)."""
+    return getattr(scenario, "sensing", None) is not None
 
 
-def compile_loop(scenario, stack: str, profile: str) -> float:
-    """Compile (or load from Numba's disk cache) the batch loop of ``stack`` for flights like
-    ``scenario``, in this process: a 0.05 s flight. Returns its wall seconds."""
-    from ..sim.simulate import simulate_batch
+def sensing_loops(tasks) -> dict:
+    """{(stack, profile): whether its flights fly the loop with the sensors of sensing/}: yes
+    if any of the tasks' flights of that stack has them. The flights without sensors then fly
+    that loop too (bit-identical logs: tests/sim/test_sensing_loop.py), so a campaign or bench
+    with both kinds compiles one loop per stack, not two (``quick``: 5 instead of 10)."""
+    out: dict = {}
+    for *_, (name, profile, scenario) in tasks:
+        out[(name, profile)] = out.get((name, profile), False) or senses(scenario)
+    return out
 
+
+def fly_flights(scenarios, stack: str, profile: str, numba_threads: int | None = None,
+                sensing_loop: bool = False, duration: float | None = None) -> list:
+    """The FlightLogs of a task's flights (the same whatever the arguments after
+    ``profile``): with one Numba thread (a local worker: one process per core) one after the
+    other through the single-flight loop (:func:`quadmrac.sim.simulate.simulate_each`: no
+    parallel kernel to compile), else in the parallel batch loop
+    (:func:`quadmrac.simulate_batch`) on ``numba_threads`` threads (None: Numba's default, a
+    scheduler of others)."""
+    from ..sim.simulate import simulate_batch, simulate_each
+
+    if numba_threads:
+        import numba
+
+        numba.set_num_threads(min(numba_threads, numba.config.NUMBA_NUM_THREADS))
+    fly = simulate_each if numba_threads == 1 else simulate_batch
+    return fly(scenarios, stack, duration=duration, profile=profile, sensing_loop=sensing_loop)
+
+
+def compile_loop(scenario, stack: str, profile: str, numba_threads: int | None = None,
+                 sensing_loop: bool = False) -> float:
+    """Compile (or load from Numba's disk cache) the loop :func:`fly_flights` flies for
+    ``stack``'s flights like ``scenario``, in this process: a 0.05 s flight. Returns its wall
+    seconds."""
     t0 = time.perf_counter()
-    simulate_batch([scenario], stack, duration=0.05, profile=profile)
+    fly_flights([scenario], stack, profile, numba_threads, sensing_loop, duration=0.05)
     return time.perf_counter() - t0
 
 
-def is_compiled(key: tuple) -> bool:
-    """Whether Numba's disk cache (or this process) holds the batch loop of ``key``."""
+def compile_parts(scenario, stack: str, profile: str, laws: bool, sensing_loop: bool) -> float:
+    """Compile (or load) the laws of ``stack`` (``laws``) or the functions every loop shares
+    (:func:`quadmrac.sim.simulate.compile_parts`), in this process. Returns its wall seconds."""
+    from ..sim.simulate import compile_parts as parts
+
+    t0 = time.perf_counter()
+    parts(scenario, stack, profile, laws=laws, shared=not laws, sensing_loop=sensing_loop)
+    return time.perf_counter() - t0
+
+
+def is_compiled(key: tuple, numba_threads: int | None = None) -> bool:
+    """Whether Numba's disk cache (or this process) holds the loop (the single-flight one
+    with one thread, else the batch loop) of ``key`` = (stack, profile, sensing)."""
     from ..control.stacks import get_stack
     from ..sim import loop
 
     stack = get_stack(key[0], key[1])
-    return loop.is_compiled(loop.kernels(stack.position, stack.attitude, key[2])[1])
+    kernels = loop.kernels(stack.position, stack.attitude, key[2])
+    return loop.is_compiled(kernels[0 if numba_threads == 1 else 1])
 
 
 def compile_order(keys) -> list:
@@ -158,7 +202,8 @@ def compile_order(keys) -> list:
 
 
 def _after(ready, fn, *args):
-    """``fn(*args)``, run once ``ready`` (the loop's compile task, or None) has finished."""
+    """``fn(*args)``, run once ``ready`` (the compile task(s) it waits for, or None) has
+    finished."""
     return fn(*args)
 
 
@@ -274,12 +319,14 @@ def folder_lock(out: Path, what: str):
 def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
               progress=True, total=0, initial=0, desc="", start=None, tick=None) -> dict:
     """Run the tasks ``make_tasks(n_threads, numba_threads)`` gives (a list of ``(key, fn,
-    args, loop)``, ``fn(*args, numba_threads)`` returning a list of rows, ``loop`` = ``(stack,
-    profile, scenario)`` the flight loop it flies) and call ``write(rows)`` here for each
+    args, loop)``, ``fn(*args, numba_threads, sensing_loop)`` returning a list of rows (of
+    :func:`fly_flights` of those two), ``loop`` = ``(stack, profile, scenario)`` the stack
+    and a scenario of its flights) and call ``write(rows)`` here for each
     finished one: on a new LocalCluster of ``workers`` processes (default all cores), on
     ``scheduler``, on ``client``, or here without a cluster with ``workers=1``.
 
-    On a cluster, each loop not compiled yet is compiled once first, by one worker (a task of
+    A stack's flights all fly one loop, with the sensors of sensing/ if any of them has
+    them (:func:`sensing_loops`). On a cluster, each loop not compiled yet is compiled once first, by one worker (a task of
     its own, longest first, one line printed), and the flights of a loop wait for it only;
     on a scheduler of others (whose workers' caches this process cannot see) every loop gets
     that task (a cache load when compiled). ``start()`` is called once the cluster is ready
@@ -297,7 +344,7 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
         workers = workers or os.cpu_count() or 1
         threads = local_threads(workers)
         tasks = make_tasks(workers, threads)
-        need = [k for k in compile_order(_loops(tasks)) if not is_compiled(k)]
+        need = [k for k in compile_order(_loops(tasks)) if not is_compiled(k, threads)]
         if need and workers > 1:
             print(_loops_line(need, workers), file=sys.stderr, flush=True)
     marks = {"start_s": None, "first_s": None, "compiled": None if need is None else len(need)}
@@ -328,8 +375,9 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
         if in_process(workers, scheduler, client):  # here: each task as a worker runs it
             ready()
             bar = new_bar()
-            for key, fn, args, _ in tasks:
-                written(_run_task(desc, key, fn, *args, threads))
+            sensed = sensing_loops(tasks)
+            for key, fn, args, (name, profile, _) in tasks:
+                written(_run_task(desc, key, fn, *args, threads, sensed[(name, profile)]))
             return marks
         from distributed import Client, as_completed
 
@@ -345,14 +393,12 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
         if not local:
             tasks = make_tasks(sum(client.nthreads().values()), threads)
             need = compile_order(_loops(tasks))
-        loops = _loops(tasks)
+        loops, sensed = _loops(tasks), sensing_loops(tasks)
         token = uuid.uuid4().hex[:12]  # fresh: a rerun on a scheduler compiles (loads) again
-        compiled = {k: client.submit(compile_loop, *loops[k], pure=False,
-                                     key=f"quadmrac-compile-{k[0]}-{k[1]}-{int(k[2])}-{token}",
-                                     priority=len(need) - i)
-                    for i, k in enumerate(need)}
-        futures = [client.submit(_after, compiled.get(loop_key(*loop)), fn, *args, threads,
-                                 key=key, pure=False) for key, fn, args, loop in tasks]
+        compiled = _compile_tasks(client, need, loops, threads, token)
+        futures = [client.submit(_after, compiled.get((*loop[:2], sensed[loop[:2]])), fn, *args,
+                                 threads, sensed[loop[:2]], key=key, pure=False)
+                   for key, fn, args, loop in tasks]
         bar = new_bar()
         for fut in as_completed(futures):
             written(_run_task(desc, fut.key, fut.result))
@@ -360,12 +406,38 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
     return marks
 
 
+def _compile_tasks(client, need: list, loops: dict, threads, token: str) -> dict:
+    """{loop key: the future of its compile} for the loops ``need`` (longest first). Their
+    parts first, each a task of its own: the functions every loop shares (one task, first)
+    and each stack's laws, then each loop once its parts are there (a loop's compile then
+    only loads them from the cache): two workers never compile the same function at the same
+    time, as two loops compiled at once would (the shared ones take about 20 s)."""
+    if not need:
+        return {}
+    n = len(need)
+    sensing = any(k[2] for k in need)
+    first = next(k for k in need if k[2] == sensing)
+    shared = client.submit(compile_parts, *loops[first], False, sensing, pure=False,
+                           key=f"quadmrac-compile-shared-{int(sensing)}-{token}",
+                           priority=2 * n + 1)
+    out = {}
+    for i, k in enumerate(need):
+        name = f"{k[0]}-{k[1]}-{int(k[2])}-{token}"
+        laws = client.submit(compile_parts, *loops[k], True, k[2], pure=False,
+                             key=f"quadmrac-compile-laws-{name}", priority=2 * n - i)
+        out[k] = client.submit(_after, (shared, laws), compile_loop, *loops[k], threads,
+                               k[2], pure=False, key=f"quadmrac-compile-{name}", priority=n - i)
+    return out
+
+
 def _loops(tasks) -> dict:
-    """{loop key: (scenario, stack, profile)} of the tasks' loops (the first scenario of each:
-    what :func:`compile_loop` flies), in the tasks' order."""
+    """{loop key (stack, profile, sensing): (scenario, stack, profile)} of the tasks' loops
+    (the first scenario of each stack: what :func:`compile_loop` flies), in the tasks'
+    order."""
+    sensed = sensing_loops(tasks)
     loops: dict = {}
     for *_, (name, profile, scenario) in tasks:
-        loops.setdefault(loop_key(name, profile, scenario), (scenario, name, profile))
+        loops.setdefault((name, profile, sensed[(name, profile)]), (scenario, name, profile))
     return loops
 
 

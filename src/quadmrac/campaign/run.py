@@ -46,22 +46,18 @@ WALL_COLUMNS = ("wall_s",)
 
 # ----- the task --------------------------------------------------------------------------------
 def fly_batch(base, controller: str, profile: str, flights: list[FlightSpec],
-              numba_threads: int | None = None) -> list[dict]:
-    """Fly ``flights`` (one controller, one duration) in one simulate_batch; one row each.
+              numba_threads: int | None = None, sensing_loop: bool = False) -> list[dict]:
+    """Fly ``flights`` (one controller, one duration; :func:`.engine.fly_flights`); one row
+    each.
 
-    Pure: the rows depend on the arguments only (not on ``numba_threads``, the threads of the
-    parallel kernel in this call), so a task run twice gives the same rows."""
+    Pure: the rows depend on the arguments only (not on ``numba_threads`` and
+    ``sensing_loop``, which pick the compiled loop), so a task run twice gives the same
+    rows."""
     from ..analysis.experiments import _flatten
     from ..analysis.metrics import flight_metrics
-    from ..sim.simulate import simulate_batch
-
-    if numba_threads:
-        import numba
-
-        numba.set_num_threads(min(numba_threads, numba.config.NUMBA_NUM_THREADS))
 
     scenarios = [apply_values(base, f.values, f.seed) for f in flights]
-    logs = simulate_batch(scenarios, controller, profile=profile)
+    logs = engine.fly_flights(scenarios, controller, profile, numba_threads, sensing_loop)
     rows = []
     for f, sc, log in zip(flights, scenarios, logs):
         m = flight_metrics(log, sc.params.w_max)

@@ -334,6 +334,58 @@ def kernels(position, attitude, sensing: bool = True):
     return _KERNELS[key]
 
 
+# ----- the parts of a loop, compiled ahead of it --------------------------------------------------
+# A loop's compile compiles (or loads) first every function it calls: the laws' and those that
+# every loop shares (plant, world, allocation, sensing). A campaign's workers compile these
+# parts as tasks of their own (one worker the shared ones, another a stack's laws, at once)
+# before the loops, so that two workers never compile the same function at the same time.
+# Each is compiled for the types the loop calls it with (its own arguments' types, and those
+# of the views it makes: a row or a slice of a C-contiguous array is C-contiguous), not run.
+
+def _row(a):
+    """The Numba type of a row of the C-contiguous array ``a`` (which may have no rows)."""
+    from numba import typeof
+
+    return typeof(a).copy(ndim=a.ndim - 1)
+
+
+def compile_shared(p_nom, world, sens, x0, ref, log_meas, sensing: bool) -> None:
+    """Compile (or load from Numba's disk cache) the functions the loop calls besides the
+    laws' (the sensors and estimator of sensing/ only if ``sensing``), for the types of a
+    flight's arrays."""
+    from numba import typeof, types
+
+    f64, i64, vec = types.float64, types.int64, typeof(x0)
+    w = typeof(world)
+    calls = [(world_flags, (w,)), (world_measure, (w, i64, vec, vec)),
+             (world_rotors, (w, f64, vec, vec)), (world_step, (w, f64, vec, vec, vec, vec)),
+             (allocate_into, (i64, vec, vec, typeof(p_nom), vec)),
+             (controls_from_rotor_speeds, (vec, vec, vec)), (ground_effect_factor, (f64, vec)),
+             (advance, (vec, vec, vec, f64, vec, vec, vec, typeof(np.empty((5, N_STATE))),
+                        typeof(ref), i64))]
+    if sensing:
+        calls += [(sense, (typeof(sens), i64, vec, vec)),
+                  (measurement_into, (typeof(sens), _row(log_meas)))]
+    for fn, sig in calls:
+        fn.compile(sig)
+
+
+def compile_laws(position, attitude, pos_law, att_law, x0, ref, log_pos, log_att) -> None:
+    """Compile (or load) the tick and log functions of two LawSpecs (attitude None: none) for
+    the types of a flight's Law values and arrays."""
+    from numba import typeof
+
+    vec = typeof(x0)
+    for spec, law, row, log in ((position, pos_law, _row(ref), log_pos),
+                                (attitude, att_law, vec, log_att)):
+        if spec is None:
+            continue
+        if hasattr(spec.tick, "compile"):
+            spec.tick.compile((typeof(law), vec, row, vec))
+        if spec.log_into is not None and hasattr(spec.log_into, "compile"):
+            spec.log_into.compile((typeof(law), _row(log)))
+
+
 # ----- one line before a long compile ----------------------------------------------------------
 _ANNOUNCED: set = set()
 COMPILE_TIME = "about 10-30 s"  # cold, per stack: benchmarks/compile_time.py, docs/benchmarks.md

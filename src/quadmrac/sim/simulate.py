@@ -40,10 +40,10 @@ def _senses(prep: dict) -> bool:
     return prep["sensing"].icfg[I_ON] != 0
 
 
-def _fly_one(prep: dict):
+def _fly_one(prep: dict, sensing_loop: bool = False):
     a = prep["arrays"]
     stack = prep["stack"]
-    fly = loop.kernels(stack.position, stack.attitude, _senses(prep))[0]
+    fly = loop.kernels(stack.position, stack.attitude, _senses(prep) or sensing_loop)[0]
     loop.announce(fly, f"the flight loop for {_label(stack)}", loop.COMPILE_TIME)
     return fly(prep["pos_law"], prep["att_law"], prep["stack"].attitude is not None,
                a["p_nom"], prep["world"], prep["sensing"], a["x0"], prep["dt"], prep["n_steps"],
@@ -136,6 +136,52 @@ def simulate(scenario, controller, duration: float | None = None, weights=None,
     return _finish(prep, prep["arrays"], n_filled, status, k_end, time.perf_counter() - wall0)
 
 
+def simulate_each(scenarios, controller, duration: float | None = None, weights=None,
+                  profile: str = "paper", sensing_loop: bool = False) -> list[FlightLog]:
+    """Fly many scenarios one after the other in this thread, through the single-flight loop
+    of :func:`simulate` (what a campaign worker does: the workers are the parallelism, one
+    process per core, and a cold run compiles one loop per stack, not also the parallel
+    one). Arguments and logs as for :func:`simulate_batch`, but any scenarios (each
+    prepared, flown and logged in turn).
+
+    ``sensing_loop``: fly through the loop compiled with the sensors and estimator of
+    sensing/ even the flights without them (their logs are bit-identical to their own
+    loop's: tests/sim/test_sensing_loop.py), so that a campaign of flights with and without
+    sensors compiles one loop per stack instead of two."""
+    from ..world.scenario import Scenario
+
+    if isinstance(scenarios, (str, os.PathLike, Scenario)) or not hasattr(scenarios, "__len__"):
+        raise TypeError(f"scenarios must be a sequence (list or tuple) of scenarios, got "
+                        f"{type(scenarios).__name__}")
+    stack = get_stack(controller, profile)
+    weights = _networks(stack, weights)
+    logs = []
+    for k, sc in enumerate(scenarios):
+        prep = _prepare(scenario_arg(sc, f"scenarios[{k}]"), stack, duration, weights)
+        wall0 = time.perf_counter()
+        n_filled, status, k_end = _fly_one(prep, sensing_loop)
+        logs.append(_finish(prep, prep["arrays"], n_filled, status, k_end,
+                            time.perf_counter() - wall0))
+    return logs
+
+
+def compile_parts(scenario, controller, profile: str = "paper", laws: bool = True,
+                  shared: bool = False, sensing_loop: bool = False) -> None:
+    """Compile (or load from the disk cache) parts of the loop a flight of ``scenario`` with
+    ``controller`` flies, without the loop: the stack's law functions (``laws``) and the
+    functions every loop shares (``shared``: :func:`quadmrac.sim.loop.compile_shared`; with
+    the sensors of sensing/ if the scenario has them or ``sensing_loop``). Nothing is flown.
+    What a campaign's workers compile before the loops."""
+    prep = _prepare(scenario_arg(scenario), controller, 0.05, None, profile)
+    a, stack = prep["arrays"], prep["stack"]
+    if laws:
+        loop.compile_laws(stack.position, stack.attitude, prep["pos_law"], prep["att_law"],
+                          a["x0"], a["ref"], a["log_pos"], a["log_att"])
+    if shared:
+        loop.compile_shared(a["p_nom"], prep["world"], prep["sensing"], a["x0"], a["ref"],
+                            a["log_meas"], _senses(prep) or sensing_loop)
+
+
 _SAME = ("dt", "n_steps", "pos_every", "att_every", "log_every")
 
 
@@ -152,7 +198,8 @@ def _stack_laws(laws) -> dict:
 
 
 def simulate_batch(scenarios, controller, duration: float | None = None,
-                   weights=None, profile: str = "paper") -> list[FlightLog]:
+                   weights=None, profile: str = "paper",
+                   sensing_loop: bool = False) -> list[FlightLog]:
     """Fly many vehicles in one call, in parallel threads over the cores.
 
     Parameters
@@ -165,6 +212,9 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
         The same controller stack for every vehicle.
     duration, weights, profile
         As for :func:`simulate`.
+    sensing_loop : bool
+        Fly through the loop compiled with the sensors of sensing/ even vehicles without
+        them (the same logs, bit for bit; as for :func:`simulate_each`).
 
     Returns
     -------
@@ -215,7 +265,7 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
            for name in ("p_nom", "x0", "ref") + loop.LOGS}
     out = np.zeros((len(preps), 3), dtype=np.int64)
     pl, al = first["pos_law"], first["att_law"]
-    batch = loop.kernels(stack.position, stack.attitude, _senses(first))[1]
+    batch = loop.kernels(stack.position, stack.attitude, _senses(first) or sensing_loop)[1]
     loop.announce(batch, f"the parallel flight loop for {_label(stack)}", loop.COMPILE_TIME)
     wall0 = time.perf_counter()
     batch(
