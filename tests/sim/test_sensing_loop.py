@@ -67,3 +67,4 @@ def test_batch_through_the_sensing_loop_and_the_campaign_choice():
              ("k3", None, (), ("mrac", "tuned", plain)), ("k4", None, (), ("lqr", "paper", plain))]
     assert sensing_loops(tasks) == {("lqr", "tuned"): True, ("mrac", "tuned"): False,
                                     ("lqr", "paper"): False}
+
