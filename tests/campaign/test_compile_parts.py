@@ -10,7 +10,6 @@ from quadmrac.sim.simulate import simulate_each
 QUICK = load_suite("quick").scenarios  # {(condition, trajectory): (scenario, table)}
 
 
-
 def test_the_parts_compiled_ahead_are_those_the_loop_calls():
     """compile_parts compiles the shared and law functions for the very types the loop calls
     them with: flying the loop afterwards adds no signature to any of them (else a campaign's

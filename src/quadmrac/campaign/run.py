@@ -12,7 +12,7 @@ duplicates (by controller, index) and sorts.
 
 A batch is up to ``batch_size`` flights of one controller and one vehicle shape (duration,
 sensor delay, names: :func:`.spec.shape_key`), flown by
-:func:`fly_batch` (a pure function of its arguments: :func:`quadmrac.simulate_batch`, then the
+:func:`fly_batch` (a pure function of its arguments: :func:`.engine.fly_flights`, then the
 metrics) in a Dask task. A worker that dies takes its tasks with it and the scheduler runs them
 again elsewhere; a rerun of the command flies only the (controller, index) pairs no part holds.
 ``DIR/campaign.json`` keeps the spec (a rerun with another spec is refused), the scenario
