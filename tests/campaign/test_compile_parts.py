@@ -16,13 +16,13 @@ def test_the_parts_compiled_ahead_are_those_the_loop_calls():
     loop compile would compile them again)."""
     from quadmrac.control.allocation import allocate_into
     from quadmrac.control.stacks import get_stack
-    from quadmrac.sensing.sense import measurement_into, sense
+    from quadmrac.sensing.sense import measurement_into, reads_only_at_ticks, sense
     from quadmrac.sim.simulate import compile_parts
     from quadmrac.sim.step import advance
     from quadmrac.world.world import world_measure, world_rotors, world_step
 
     st = get_stack("mrac", "tuned")
-    fns = [sense, measurement_into, world_step, world_measure, world_rotors, advance,
+    fns = [sense, measurement_into, reads_only_at_ticks, world_step, world_measure, world_rotors, advance,
            allocate_into, st.position.tick, st.position.log_into, st.attitude.tick]
     sc = QUICK[("ideal", "helical")][0]
     compile_parts(sc, "mrac", "tuned", laws=True, shared=True, sensing_loop=True)
