@@ -44,25 +44,25 @@ seed = 5
 fail_rmse_m = 0.05
 
 [durations]
-helical = 4.0
+helical = 6.0  # the tuned laws enter the helix from rest in about 2.5 s (control/prefilter.py): settled from 3 s
 
 [conditions.ideal]
 description = "calm"
-metrics = {settle_s = 1.0}
+metrics = {settle_s = 3.0}
 
 [conditions.vio]
 description = "noisy sensors, 20 ms late"
-metrics = {settle_s = 1.0}
+metrics = {settle_s = 3.0}
 sensors = {position_sigma_m = 0.03, velocity_sigma_m_s = 0.05, attitude_sigma_rad = 0.0175, rate_sigma_rad_s = 0.01, delay_s = 0.02}
 
 [conditions.windy]
 description = "moderate turbulence"
-metrics = {settle_s = 1.0}
+metrics = {settle_s = 3.0}
 wind = {speed_m_s = 3.0, direction_deg = 30.0, turbulence = "moderate"}
 
 [conditions.late]
 description = "5 ms late"
-metrics = {settle_s = 1.0}
+metrics = {settle_s = 3.0}
 sensors = {delay_s = 0.005}
 """
 TOTAL = 2 * (1 + 3 + 3 + 1)  # ideal and late draw nothing at random: one flight each
@@ -305,7 +305,7 @@ BAD = [
     (SUITE.replace("seed = 5", "seed = 5\nwhat = 1"), "field 'what': unknown key"),
     (SUITE.replace("delay_s = 0.005", "delay_s = 0.0005"), "field 'conditions.late': on helical: sensors.delay_s"),
     (SUITE.replace("delay_s = 0.005", "delay_s = 1e7"), "field 'conditions.late': a batch of"),
-    (SUITE.replace("helical = 4.0", "helical = 1e9"), "GiB of arrays"),
+    (SUITE.replace("helical = 6.0", "helical = 1e9"), "GiB of arrays"),
     (SUITE.replace('turbulence = "moderate"', 'turbulence = "hurricane"'), "wind.turbulence"),
     (SUITE.replace('["helical"]', '["nowhere"]'), "field 'trajectories':"),
     (SUITE.replace("fail_rmse_m = 0.05", "fail_rmse_m = -1"), "field 'fail_rmse_m'"),
