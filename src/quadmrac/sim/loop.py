@@ -41,11 +41,12 @@ import numpy as np
 
 from .. import numba_cache
 from ..numba_cache import njit, prange
+from ..control.allocation import allocate_into
 from ..control.law import CMD_QD, CMD_WIDTH, OUT_ATTITUDE, Law
 from ..model.plant import N_STATE, controls_from_rotor_speeds, ground_effect_factor
 from ..sensing.sense import measurement_into, reads_only_at_ticks, sense
 from ..sensing.sensors import I_ON, Sensing
-from ..world.world import World
+from ..world.world import World, world_measure, world_rotors, world_step
 from . import step
 from .step import (CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, _noop_sense, _noop_tick,
                    actuate, advance, world_flags)
@@ -338,6 +339,59 @@ def kernels(position, attitude, sensing: bool = True):
             _rebind(_fly_batch_py, "_fly_batch" + name[4:], _fly=fly))
         _KERNELS[key] = (fly, batch)
     return _KERNELS[key]
+
+
+# ----- the parts of a loop, compiled ahead of it --------------------------------------------------
+# A loop's compile compiles (or loads) first every function it calls: the laws' and those that
+# every loop shares (plant, world, allocation, sensing). A campaign's workers compile these
+# parts as tasks of their own (one worker the shared ones, another a stack's laws, at once)
+# before the loops, so that two workers never compile the same function at the same time.
+# Each is compiled for the types the loop calls it with (its own arguments' types, and those
+# of the views it makes: a row or a slice of a C-contiguous array is C-contiguous), not run.
+
+def _row(a):
+    """The Numba type of a row of the C-contiguous array ``a`` (which may have no rows)."""
+    from numba import typeof
+
+    return typeof(a).copy(ndim=a.ndim - 1)
+
+
+def compile_shared(p_nom, world, sens, x0, ref, log_meas, sensing: bool) -> None:
+    """Compile (or load from Numba's disk cache) the functions the loop calls besides the
+    laws' (the sensors and estimator of sensing/ only if ``sensing``), for the types of a
+    flight's arrays."""
+    from numba import typeof, types
+
+    f64, i64, vec = types.float64, types.int64, typeof(x0)
+    w = typeof(world)
+    calls = [(world_flags, (w,)), (world_measure, (w, i64, vec, vec)),
+             (world_rotors, (w, f64, vec, vec)), (world_step, (w, f64, vec, vec, vec, vec)),
+             (allocate_into, (i64, vec, vec, typeof(p_nom), vec)),
+             (controls_from_rotor_speeds, (vec, vec, vec)), (ground_effect_factor, (f64, vec)),
+             (advance, (vec, vec, vec, f64, vec, vec, vec, typeof(np.empty((5, N_STATE))),
+                        typeof(ref), i64))]
+    if sensing:
+        calls += [(sense, (typeof(sens), i64, vec, vec)),
+                  (measurement_into, (typeof(sens), _row(log_meas))),
+                  (reads_only_at_ticks, (typeof(sens), i64, i64, i64))]
+    for fn, sig in calls:
+        fn.compile(sig)
+
+
+def compile_laws(position, attitude, pos_law, att_law, x0, ref, log_pos, log_att) -> None:
+    """Compile (or load) the tick and log functions of two LawSpecs (attitude None: none) for
+    the types of a flight's Law values and arrays."""
+    from numba import typeof
+
+    vec = typeof(x0)
+    for spec, law, row, log in ((position, pos_law, _row(ref), log_pos),
+                                (attitude, att_law, vec, log_att)):
+        if spec is None:
+            continue
+        if hasattr(spec.tick, "compile"):
+            spec.tick.compile((typeof(law), vec, row, vec))
+        if spec.log_into is not None and hasattr(spec.log_into, "compile"):
+            spec.log_into.compile((typeof(law), _row(log)))
 
 
 # ----- one line before a long compile ----------------------------------------------------------
