@@ -276,9 +276,12 @@ def _fly(stack, traj_name):
 # start at rest on a moving reference is a transient), whole flight on min-snap (starts at
 # rest); measured (docs/rotorpy.md) in the comments
 FLIGHTS = [
-    ("mrac", "circle", 0.017, 0.21),  # 1.11 cm, max 13.8 cm (t < 1 s)
+    # 1.08 cm, max 79.1 cm (t < 3 s): the prefilter enters the 2.2 m/s circle from rest at
+    # <= 1 m/s and 2 m/s^2 relative to it (15.4 cm when it started on the path: docs/rotorpy.md)
+    ("mrac", "circle", 0.017, 0.90),
     ("se3", "circle", 0.065, 0.33),  # 4.31 cm, max 22.1 cm
-    ("mrac", "minsnap", 0.011, 0.021),  # 0.71 cm, max 1.39 cm
+    # 1.27 cm, max 2.45 cm (0.71 / 1.39 cm without the attitude-lag lead: docs/rotorpy.md)
+    ("mrac", "minsnap", 0.015, 0.03),
     ("se3", "minsnap", 0.045, 0.076),  # 3.03 cm, max 5.09 cm
 ]
 
