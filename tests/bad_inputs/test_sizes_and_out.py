@@ -141,8 +141,9 @@ def test_read_only_parent_is_refused(tmp_path):
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)],
                        capture_output=True, check=False)
     if r.returncode != 0:
-        if not Path("/sys/kernel").is_dir():
-            pytest.skip("neither a read-only mount nor sysfs here")
+        if not Path("/sys/kernel").is_dir():  # no sysfs either: the check's own statvfs test
+            _statvfs_read_only_is_refused(ro)
+            return
         target = Path("/sys/quadmrac-probe/out")
         code, _, err = run_cli(COMMANDS["fly"] + ["--out", target])
         line = one_error_line(err)
@@ -155,6 +156,36 @@ def test_read_only_parent_is_refused(tmp_path):
         assert code == 2 and "read-only file system" in line and "--out" in line
     finally:
         subprocess.run(["umount", str(ro)], check=False)
+
+
+def _statvfs_read_only_is_refused(folder):
+    """io.check_out_dir on a folder whose file system statvfs reports read-only (the flag the
+    check reads first): one error naming the option and the read-only file system, nothing
+    made."""
+    import os
+    from unittest import mock
+
+    from quadmrac.io import OutputPathError, check_out_dir
+
+    real = os.statvfs
+
+    class ReadOnly:
+        def __init__(self, st):
+            self.st = st
+
+        def __getattr__(self, name):
+            return getattr(self.st, name)
+
+        f_flag = os.ST_RDONLY
+
+    with mock.patch("os.statvfs", lambda p: ReadOnly(real(p))):
+        with pytest.raises(OutputPathError, match="--out.*read-only file system"):
+            check_out_dir(folder / "a" / "out")
+    assert not (folder / "a").exists()
+
+
+def test_statvfs_read_only_is_refused(tmp_path):
+    _statvfs_read_only_is_refused(tmp_path)
 
 
 def test_an_os_error_during_the_work_is_one_line(tmp_path, monkeypatch):
