@@ -208,19 +208,15 @@ def _after(ready, fn, *args):
 
 
 def _loops_line(keys, workers: int) -> str:
+    from ..sim.loop import COMPILE_TIME
+
     names = ", ".join(dict.fromkeys(k[0] for k in keys))
     sensed = {k[2] for k in keys}
     which = ("with sensors" if sensed == {True} else "without sensors" if sensed == {False}
              else "with and without sensors")
     return (f"quadmrac: compiling {len(keys)} flight loop{'s' * (len(keys) != 1)} ({names}; "
             f"{which}) on {workers} worker{'s' * (workers != 1)}, first time only "
-            f"({loop_time()} each)")
-
-
-def loop_time() -> str:
-    from ..sim import loop
-
-    return loop.COMPILE_TIME
+            f"({COMPILE_TIME} each)")
 
 
 @contextlib.contextmanager
