@@ -73,7 +73,8 @@ def attitude_tick(law, x, cmd, out):
         mrac.ref_model_step(c, si[mrac.S_XM:mrac.S_XM + 2], r)
     body_moments(q, v, cfg[mrac.N_AX_CFG:], m)
     out[0] = cmd[CMD_U1]
-    out[1:4] = m
+    for c in range(3):  # (not out[1:4] = m: Numba compiles a slice assignment's error message)
+        out[1 + c] = m[c]
 
 
 def build_position(params, dt, x0, networks=None) -> Law:

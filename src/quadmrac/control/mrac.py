@@ -281,7 +281,8 @@ def attitude_tick(law, x, cmd, out):
             v[i] = mrac_axis_robust(ci, si, q[1 + i], qdot[i], cmd[CMD_QD + 1 + i], adapt_on)
     body_moments(q, v, cfg[N_AX_CFG:], m)
     out[0] = cmd[CMD_U1]
-    out[1:4] = m
+    for c in range(3):  # (not out[1:4] = m: Numba compiles a slice assignment's error message)
+        out[1 + c] = m[c]
     if attitude_hedged(cfg):
         remember(st, m, True)
 

@@ -136,8 +136,9 @@ def online_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, lr, rob, w
     [code, nn_e0, nn_sigma, nn_bound, eps]: the dead-zone is the update's threshold, the other
     modifications act on the weights after the step (robust.weights_modify)."""
     code = int(rob[0])
-    if code == robust.PROJECTION:
-        w_prev[:] = w
+    if code == robust.PROJECTION:  # (an element loop, not w_prev[:] = w: Numba compiles a
+        for iw in range(w.shape[0]):  # slice assignment's error message into its callers)
+            w_prev[iw] = w[iw]
     ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,
                            lr / max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
                            robust.threshold(code, rob[1]))

@@ -196,7 +196,8 @@ def attitude_tick(law, x, cmd, out):
         mrac.ref_model_step(cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)], si[mrac.S_XM:mrac.S_XM + 2], r)
     body_moments(q, v, cfg[mrac.N_AX_CFG:_C_ULIM], m)
     out[0] = cmd[CMD_U1]
-    out[1:4] = m
+    for c in range(3):  # (not out[1:4] = m: Numba compiles a slice assignment's error message)
+        out[1 + c] = m[c]
 
 
 def build(params, dt, x0, networks=None, tuned_profile: bool = False) -> Law:
@@ -318,7 +319,8 @@ def attitude_tick_online(law, x, cmd, out):
             e = st[mrac.N_STATE * i + mrac.S_XM] - q[1 + i]  # y_m(k) - y(k)
             wv = st[_S_NETS + i * n_w:_S_NETS + (i + 1) * n_w]
             if code == robust.PROJECTION:
-                w_prev[:] = wv
+                for iw in range(n_w):  # (an element loop: see attitude_tick)
+                    w_prev[iw] = wv[iw]
             # no step when u(k-1) was clipped: its error is not the network's to learn
             if abs(e) > thr and abs(st[_S_MEM + 2 * i + 1]) < cfg[_C_ULIM] and not held:
                 c = _C_NETS + i * n_rng

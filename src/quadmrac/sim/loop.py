@@ -94,7 +94,8 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
     if sensing:
         np.random.seed(world.seed[0])
         for r in range(world.buf.shape[0]):
-            world.buf[r] = x
+            for c in range(N_STATE):
+                world.buf[r, c] = x[c]
     n_ref = ref.shape[0]
     n_log = 0
     status = 0
@@ -112,23 +113,28 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
         actuate(pos_due or att_due, last, static, faulty, world, k * dt, x, p_nom, u, w, wr, p,
                 force, torque, pcmd)
         if k % log_every == 0:
+            # element loops, not row assignments: Numba compiles a row assignment's shape
+            # error message (string formatting, 2.5-3.4 s per process) into every caller
             i = n_log
-            log_x[i] = x
+            for c in range(N_STATE):
+                log_x[i, c] = x[c]
             position_log(pos_law, log_pos[i])
             if has_att:
                 attitude_log(att_law, log_att[i])
             for c in range(4):  # NaN for a law with no desired attitude (moments, rotors)
                 log_qd[i, c] = pcmd[CMD_QD + c] if gives_qd else np.nan
-            log_ucmd[i] = u
             controls_from_rotor_speeds(wr, p, uapp)
             f = ground_effect_factor(x[2], p)
             for c in range(4):
+                log_ucmd[i, c] = u[c]
                 log_uapp[i, c] = f * uapp[c]
-            log_w[i] = wr
-            log_force[i] = force
-            log_torque[i] = torque
-            if keep_est:
-                log_xhat[i] = xm  # what the laws were given at this tick
+                log_w[i, c] = wr[c]
+            for c in range(3):
+                log_force[i, c] = force[c]
+                log_torque[i, c] = torque[c]
+            if keep_est:  # what the laws were given at this tick
+                for c in range(N_STATE):
+                    log_xhat[i, c] = xm[c]
             if keep_meas:
                 measurement_into(sens, log_meas[i])
             n_log += 1
