@@ -57,9 +57,9 @@ best of 7 per round, the old and the new loop alternated, load 3.5-5.8 on 2 core
 
 A function called from a runtime-free one is compiled runtime-free too unless its own options
 say otherwise (Numba inherits the flag, ``CPUTargetOptions.finalize``), and the laws may
-allocate: the command calls each law's tick through a small function compiled with the runtime
-(``_nrt=True``: :func:`_with_runtime`; a law tick compiled without it fails to compile, or,
-returning an array to a caller with the runtime, frees it twice). ``inline="always"``
+allocate: :func:`bind` gives each law's tick the runtime as its own option (``_nrt=True``:
+:func:`own_flags`; a law tick compiled without it fails to compile, or, returning an array to
+a caller with the runtime, frees it twice). ``inline="always"``
 (Numba's IR inlining into the loop, compiled with the runtime) was 40 % slower: it
 reference-counts the inlined arguments.
 """
@@ -177,38 +177,24 @@ position_tick = attitude_tick = _noop_tick
 sense = _noop_sense
 
 
-def _tick_py(law, x, ref, out):
-    tick(law, x, ref, out)
-
-
-tick = _noop_tick  # the name _tick_py calls, bound per law by _with_runtime (never called)
-
-
-def _with_runtime(rebind, name: str, law_tick, cache: bool):
-    """A law's tick called through a function compiled with Numba's runtime: a function called
-    from a runtime-free one (the command) is compiled without the runtime too unless its own
-    options say otherwise (Numba's flags are inherited), and a law may allocate."""
-    if law_tick is _noop_tick:
-        return law_tick
-    return njit(cache=cache, _nrt=True, forceinline=False)(rebind(_tick_py, name,
-                                                                  tick=law_tick))
-
-
-def _sense_py(s, k, x, xhat):
-    estimator(s, k, x, xhat)
-
-
-estimator = _noop_sense  # the name _sense_py calls, bound by _not_inlined (never called)
-
-
-def _not_inlined(rebind, name: str, sense, cache: bool):
-    """The sensors and estimator called through a runtime-free function that LLVM does not
-    inline (``forceinline=False``, which the estimator's own compile inherits): the command is
-    inlined into its caller, and inlining the EKF too would only lengthen the compile."""
-    if sense is _noop_sense:
-        return sense
-    return njit(cache=cache, _nrt=False, forceinline=False)(rebind(_sense_py, name,
-                                                                   estimator=sense))
+def own_flags(dispatcher, **flags):
+    """``dispatcher`` with ``flags`` (Numba's target options, e.g. ``_nrt=True``) as its own
+    where it has not set them: a function called from the runtime-free, inlined command is
+    otherwise compiled with the command's ``_nrt=False`` and ``forceinline=True`` (Numba
+    inherits what the callee does not set, ``CPUTargetOptions.finalize``), and a law may
+    allocate (a law tick compiled without the runtime fails to compile, or, returning an
+    array to a caller with the runtime, frees it twice). The options are the ones the
+    function would get compiled on its own (the code is the same; Numba's cache index holds
+    no options). Before (2026-12-20), the command called each law's tick and the estimator
+    through a small wrapper compiled per stack with these options: each wrapper linked, and
+    optimised and generated again, all of its callee's code (1-2.5 s of compile per stack).
+    The options are copied, not set in place: functions made by one decorator share one dict
+    of options (``model.plant.kernel``). Returns ``dispatcher``."""
+    if dispatcher is not _noop_tick and dispatcher is not _noop_sense:
+        options = {**flags, **dispatcher.targetoptions}
+        if options != dispatcher.targetoptions:  # (the compiler reads its own reference)
+            dispatcher.targetoptions = dispatcher._compiler.targetoptions = options
+    return dispatcher
 
 
 def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True,
@@ -227,9 +213,11 @@ def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True,
     Its status: 0 or UNKNOWN_OUTPUT."""
     return njit(cache=cache, _nrt=False, forceinline=True)(rebind(
         _command_py, "_command" + name,
-        position_tick=_with_runtime(rebind, "_position_tick" + name, position_tick, cache),
-        attitude_tick=_with_runtime(rebind, "_attitude_tick" + name, attitude_tick, cache),
-        sense=_not_inlined(rebind, "_sense" + name, sense, cache)))
+        # the laws with the runtime and not inlined; the sensors and estimator runtime-free and
+        # not inlined (inlining the EKF into the loop would only lengthen the compile)
+        position_tick=own_flags(position_tick, _nrt=True, forceinline=False),
+        attitude_tick=own_flags(attitude_tick, _nrt=True, forceinline=False),
+        sense=own_flags(sense, _nrt=False, forceinline=False)))
 
 
 @kernel
