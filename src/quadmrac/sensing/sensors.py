@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.plant import kernel
+from ..numba_cache import njit
 
 # Every compiled function of sensing/ is compiled without Numba's runtime (NRT): none of them
 # allocates, and without the runtime Numba does not reference-count the arrays they take apart
@@ -43,6 +44,10 @@ from ..model.plant import kernel
 # (tests/test_runtime_free.py and tests/sensing/test_loop.py check both). The same decorator
 # as the plant step's (model.plant.kernel).
 compiled = kernel
+# the random draws, inlined into their callers by Numba (its IR, not LLVM): each takes its
+# stream as a constant, and compiled as functions of their own they compiled once per
+# stream (5 signatures each, 2-3 s of a cold compile)
+draw = njit(cache=True, _nrt=False, inline="always")
 
 # cfg (float)
 C_DT, C_G, C_T_IMU, C_GYR_SIG, C_ACC_SIG, C_GYR_BW, C_ACC_BW = range(7)
@@ -84,7 +89,7 @@ class Sensing(NamedTuple):
     ring_u: np.ndarray
 
 
-@compiled
+@draw
 def next_u64(rng, i):
     """splitmix64: the next 64-bit output of stream i."""
     z = rng[i] + np.uint64(0x9E3779B97F4A7C15)
@@ -94,13 +99,13 @@ def next_u64(rng, i):
     return z ^ (z >> np.uint64(31))
 
 
-@compiled
+@draw
 def uniform(rng, i):
     """A uniform draw in [0, 1) from stream i (the top 53 bits of one splitmix64 output)."""
     return float(next_u64(rng, i) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@compiled
+@draw
 def normal2(rng, i):
     """Two independent standard normal draws from stream i: Marsaglia's polar method (a point
     uniform in the square [-1, 1)^2 until it falls inside the unit disc, 4/pi = 1.27 tries on
@@ -115,7 +120,7 @@ def normal2(rng, i):
             return u * m, v * m
 
 
-@compiled
+@draw
 def normal(rng, i):
     """One standard normal draw from stream i (the first of :func:`normal2`'s pair)."""
     n1, _ = normal2(rng, i)

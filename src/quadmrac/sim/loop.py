@@ -368,14 +368,18 @@ def compile_shared(p_nom, world, sens, x0, ref, log_meas, sensing: bool) -> None
     flight's arrays."""
     from numba import typeof, types
 
-    f64, i64, vec = types.float64, types.int64, typeof(x0)
+    f64, i64, vec, b1 = types.float64, types.int64, typeof(x0), types.boolean
     w = typeof(world)
     calls = [(world_flags, (w,)), (world_measure, (w, i64, vec, vec)),
              (world_rotors, (w, f64, vec, vec)), (world_step, (w, f64, vec, vec, vec, vec)),
              (allocate_into, (i64, vec, vec, typeof(p_nom), vec)),
              (controls_from_rotor_speeds, (vec, vec, vec)), (ground_effect_factor, (f64, vec)),
              (advance, (vec, vec, vec, f64, vec, vec, vec, typeof(np.empty((5, N_STATE))),
-                        typeof(ref), i64))]
+                        typeof(ref), i64)),
+             # sim/step.py's actuation (each worker compiled it with its first loop: 1 s),
+             # after its callees (they are compiled first, in their own context)
+             (step.actuate, (b1, i64, b1, b1, w, f64, vec, typeof(p_nom), vec, vec, vec, vec,
+                             vec, vec, vec))]
     if sensing:
         calls += [(sense, (typeof(sens), i64, vec, vec)),
                   (measurement_into, (typeof(sens), _row(log_meas))),
