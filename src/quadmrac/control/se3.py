@@ -129,7 +129,7 @@ def rotation_matrix(x, r):
     quat_matrix(x[6], x[7], x[8], x[9], r)
 
 
-@njit(cache=True, inline="always")  # (its column indices are constants: 9 signatures)
+@njit(cache=True)
 def _col_dot(a, i, b, j):
     """(column i of a) . (column j of b), both 3 x 3 row major."""
     return a[i] * b[j] + a[3 + i] * b[3 + j] + a[6 + i] * b[6 + j]
