@@ -81,3 +81,39 @@ def test_offline_rule_never_changes_weights():
     for _ in range(10):
         _update(net, cfg, st, x, np.array([5.0, 5.0, 5.0]), np.zeros(3), online=False)
     assert all(np.array_equal(a, b) for a, b in zip(before, net.arrays()))
+
+
+def _tuned_at_rest(mode, teacher):
+    """The tuned law (shipped tuned networks) one tick at rest at (0.5, 0, 1) under a path
+    at rest there, its teacher's parameters set to ``teacher`` (3 x 3): the parameters in use."""
+    from quadmrac.control.law import CMD_WIDTH, REF_P, REF_WIDTH
+    from quadmrac.control.weights import load_weights
+    from quadmrac.model.plant import hover_state
+
+    nets = load_weights(profile="tuned")
+    x = hover_state((0.5, 0.0, 1.0))
+    law = nnmrac._build_tuned(P, 0.01, x, nets, mode)
+    axes = law.state[:3 * nnmrac.N_STATE].reshape((3, nnmrac.N_STATE))
+    axes[:, nnmrac.S_TEACHER:nnmrac.S_TEACHER + 3] = teacher
+    ref = np.zeros(REF_WIDTH)
+    ref[REF_P:REF_P + 3] = x[:3]
+    nnmrac.position_tick_tuned(law, x, ref, np.zeros(CMD_WIDTH))
+    return axes[:, mrac.S_KR:mrac.S_KR + 3].copy(), nets["position"]
+
+
+@pytest.mark.parametrize("mode", [nnmrac.MODE_OFFLINE, nnmrac.MODE_ONLINE])
+def test_tuned_residual_network_changes_nothing_at_rest(mode):
+    """ZERO_AT_REST: at rest (no command, model-following or velocity error, the path still)
+    the parameters in use are the teacher's exactly, whatever they are, although the
+    network's own output there is a few mN of theta_1 off (what the step's settled window
+    saw before: docs/bench.md, "The steps")."""
+    from quadmrac.control.networks import forward
+
+    assert nnmrac.ZERO_AT_REST
+    teacher = np.array([[-1.9e-3, -7.8e-3, -1.8e-3], [2e-3, -1e-2, 5e-3], [0.0, 0.0, 1e-2]])
+    used, net = _tuned_at_rest(mode, teacher)
+    np.testing.assert_array_equal(used, teacher)
+    # the network at the same inputs: its raw change is not 0 (theta_1 x over 1 mN)
+    x_rest = np.r_[np.zeros(12), teacher.ravel()][None]
+    raw = np.clip(forward(net, np.clip(x_rest, net.x_min, net.x_max))[0], net.y_min, net.y_max)
+    assert abs(raw[2]) > 1e-3

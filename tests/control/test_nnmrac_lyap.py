@@ -195,3 +195,45 @@ def test_stack_is_registered_for_the_tuned_profile_only():
     assert st.builtin and not st.neural
     with pytest.raises(ValueError, match="no 'paper' profile"):
         get_stack("nnmrac-lyap", "paper")
+
+
+def test_zero_at_rest_laws_are_the_gradient_of_the_shifted_regressor():
+    """ZERO_AT_REST: sigma = [1, tanh(V^T xbar) - tanh(V^T xbar0)] (xbar0 = [1, 0, ...]) is
+    [1, 0, ...] at rest, so nu there is W's bias row; the laws are the unshifted ones with
+    this regressor's derivative in V (finite differences): Vdot = d(r W^T sigma)/dV and W's
+    Taylor term sigma - (d sigma / dV) . V."""
+    rng = np.random.default_rng(3)
+    n_in, n_h = 4, 3
+    V = rng.normal(0.0, 0.5, (n_in, n_h))
+    W = rng.normal(0.0, 0.5, (n_h + 1, 2))
+    r = np.array([0.02, -0.01])
+    z, sig, dsig, nu = np.zeros(n_h), np.zeros(n_h + 1), np.zeros(n_h), np.zeros(2)
+    rest = np.r_[1.0, np.zeros(n_in - 1)]
+    NL.forward(W, V, rest, z, sig, dsig, nu, True)
+    np.testing.assert_allclose(sig, np.r_[1.0, np.zeros(n_h)], atol=1e-15)
+    np.testing.assert_allclose(nu, W[0], rtol=1e-14)
+    xbar = np.r_[1.0, rng.uniform(-1.0, 1.0, n_in - 1)]
+
+    def shifted(Vm):
+        return np.r_[1.0, np.tanh(Vm.T @ xbar) - np.tanh(Vm[0])]
+
+    NL.forward(W, V, xbar, z, sig, dsig, nu, True)
+    np.testing.assert_allclose(sig, shifted(V), rtol=1e-14)
+    Wdot, Vdot = np.zeros_like(W), np.zeros_like(V)
+    NL.weight_rates(W, V, V, xbar, z, sig, dsig, r, 0.0, Wdot, Vdot, True)
+    d = 1e-6
+    jac = np.zeros((n_h + 1, n_in, n_h))  # d sigma_j / d V[k, c]
+    for k in range(n_in):
+        for c in range(n_h):
+            Vp, Vm = V.copy(), V.copy()
+            Vp[k, c] += d
+            Vm[k, c] -= d
+            jac[:, k, c] = (shifted(Vp) - shifted(Vm)) / (2 * d)
+    np.testing.assert_allclose(Vdot, np.einsum("jkc,ji,i->kc", jac, W, r), rtol=1e-6, atol=1e-12)
+    taylor = sig - np.einsum("jkc,kc->j", jac, V)
+    np.testing.assert_allclose(Wdot, np.outer(taylor, r), rtol=1e-6, atol=1e-12)
+    # unshifted (rest=False) on the same input: the published laws, other rates
+    W2, V2 = np.zeros_like(W), np.zeros_like(V)
+    NL.forward(W, V, xbar, z, sig, dsig, nu)
+    NL.weight_rates(W, V, V, xbar, z, sig, dsig, r, 0.0, W2, V2)
+    assert np.abs(V2[0] - Vdot[0]).max() > 1e-4 and np.abs(V2[1:] - Vdot[1:]).max() < 1e-15

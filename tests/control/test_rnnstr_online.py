@@ -117,7 +117,8 @@ def test_above_threshold_moves_u_prev_by_lr_times_k1_e(case, e):
         assert np.array_equal(_weights(law, a), w_before[a])
     row = np.zeros(len(R.ONLINE_LOG_NAMES))
     R.log_online(law, row)
-    w0 = law.cfg[c_on + 5:c_on + 5 + w_before[0].size]  # the offline weights of axis 0
+    c_w0 = c_on + R._N_ON_CFG  # the offline weights of axis 0
+    w0 = law.cfg[c_w0:c_w0 + w_before[0].size]
     assert row[3] == pytest.approx(np.linalg.norm(_weights(law, 0) - w0) / np.linalg.norm(w0),
                                    rel=1e-12)
     assert row[3] > 0 and row[4] == row[5] == 0.0 and row[6] == 1.0
@@ -200,3 +201,27 @@ def test_robust_modifications_act_on_the_attitude_networks():
     assert d_free.max() > 3 * bound
     assert d_proj.max() <= bound * (1 + 1e-9)
     assert d_leak[-1].max() < 0.5 * d_free[-1].max()
+
+
+def test_tuned_online_change_is_zero_at_rest():
+    """ZERO_AT_REST (tuned): with the weights moved as online steps move them, the moments
+    at rest on the command (r = y = y(k-1)) are the offline networks' exactly; away from rest
+    the moved networks act (net_w(x) + net_w0(x_rest) - net_w(x_rest)). Paper: off."""
+    nets = load_weights(profile="tuned")
+    law, x0, cmd = _law("tuned", nets)
+    assert R.ZERO_AT_REST and law.cfg[_layout(law)[5] + 5] == 1.0
+    paper = _law("paper", load_weights(profile="paper"))[0]
+    assert paper.cfg[_layout(paper)[5] + 5] == 0.0
+    n_w = _layout(law)[4]
+    start = law.state.copy()
+    out0, out1 = np.zeros(4), np.zeros(4)
+    R.attitude_tick_online(law, x0, cmd, out0)  # the offline weights
+    xr = np.r_[0.0, 0.0, 0.0, start[R._S_MEM + 1]]  # axis 0's input at rest
+    law.state[:] = start
+    rng = np.random.default_rng(4)
+    law.state[R._S_NETS:R._S_NETS + 3 * n_w] += rng.normal(0.0, 0.05, 3 * n_w)
+    moved = _raw_output(law, 0, xr)
+    R.attitude_tick_online(law, x0, cmd, out1)
+    np.testing.assert_allclose(out1, out0, rtol=0.0, atol=1e-12)
+    law.state[:] = start
+    assert abs(moved - _raw_output(law, 0, xr)) > 1e-3  # the moved network alone differs

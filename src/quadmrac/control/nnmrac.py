@@ -305,6 +305,13 @@ _C_TUNED = levels.N_POS_CFG  # after the nominal parameters and [c_v, c_a, c_j, 
 # start-up and fix nothing measured (docs/paper-map.md, "A known limit")
 HOLD_TEACHER = False
 HOLD_NETWORK = False
+# zero at rest (compile-time switch, issue 18's steps): the residual network's change is
+# taken relative to its output at rest, the same teacher parameters with the 12 features
+# (errors, velocities) 0, where the teacher makes no change (the training target) but the
+# fitted network is a few mN off (theta_1 x: -1.7 mN at hover, -2.1 mN after a 0.5 m step,
+# y: +0.6 mN). The teacher integrates such a bias away only on the slow tail of its bias
+# adaptation (about 9 s), which the steps' settled window sees (docs/bench.md, "The steps")
+ZERO_AT_REST = True
 
 
 def features_tuned(r, pos, vel, pos_ref, vel_des, teacher=None) -> np.ndarray:
@@ -347,15 +354,23 @@ def position_tick_tuned(law, x, ref, out):
         if not held:
             mrac.adapt(c, axes[i], S_TEACHER, rr[i] - s_, sdot, e0, e1)
         e2 += e0 * e0 + e1 * e1
+    residual = n_in > 12 and (mode == MODE_OFFLINE or mode == MODE_ONLINE)
+    if n_in > 12:
+        for i in range(3):
+            for k in range(3):
+                j = 12 + 3 * i + k
+                xin[j] = axes[i, S_TEACHER + k]
+                if residual:  # held inside the training range
+                    xin[j] = min(max(xin[j], x_min[j]), x_max[j])
+    if residual and ZERO_AT_REST:  # the network at rest, into err (rewritten below)
+        for j in range(12):
+            xin[j] = min(max(0.0, x_min[j]), x_max[j])
+        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err)
     for i in range(3):
         xin[4 * i] = rr[i] - x[i]
         xin[4 * i + 1] = x[3 + i]
         xin[4 * i + 2] = x[i] - axes[i, mrac.S_XM]
         xin[4 * i + 3] = ref[REF_V + i]
-    if n_in > 12:
-        for i in range(3):
-            for k in range(3):
-                xin[12 + 3 * i + k] = axes[i, S_TEACHER + k]
     if mode == MODE_ZERO:
         for j in range(n_out):
             yout[j] = 0.0
@@ -363,16 +378,18 @@ def position_tick_tuned(law, x, ref, out):
         for i in range(3):
             for k in range(3):
                 yout[3 * i + k] = axes[i, S_TEACHER + k]
-    else:
-        if n_in > 12:  # residual network: inputs held inside the training range
-            for j in range(n_in):
-                xin[j] = min(max(xin[j], x_min[j]), x_max[j])
+    elif residual:  # inputs held inside the training range
+        for j in range(12):
+            xin[j] = min(max(xin[j], x_min[j]), x_max[j])
         ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, yout)
-        if n_in > 12:  # the teacher's parameters + the network's change (within its range)
-            for i in range(3):
-                for k in range(3):
-                    j = 3 * i + k
-                    yout[j] = min(max(yout[j], y_min[j]), y_max[j]) + axes[i, S_TEACHER + k]
+        for i in range(3):  # the teacher's parameters + the network's change (within its
+            for k in range(3):  # range; less its change at rest: ZERO_AT_REST)
+                j = 3 * i + k
+                if ZERO_AT_REST:
+                    yout[j] -= err[j]
+                yout[j] = min(max(yout[j], y_min[j]), y_max[j]) + axes[i, S_TEACHER + k]
+    else:
+        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, yout)
     for i in range(3):
         c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
         kr = min(max(yout[3 * i], c[mrac.C_KRMIN]), c[mrac.C_KRMAX])

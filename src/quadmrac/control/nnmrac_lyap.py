@@ -106,9 +106,13 @@ def lyapunov_P(model, q: float = 1.0) -> np.ndarray:
 
 # ----- the kernels ------------------------------------------------------------------------
 @njit(cache=True)
-def forward(W, V, xbar, z, sig, dsig, nu):
+def forward(W, V, xbar, z, sig, dsig, nu, rest=False):
     """z = V^T xbar, sig = [1, tanh(z)], dsig = tanh'(z) (the non-bias diagonal of sigma'),
-    nu = W^T sig."""
+    nu = W^T sig.
+
+    ``rest``: the hidden neurons zero at rest, sig = [1, tanh(z) - tanh(z0)] with z0 = V^T
+    xbar0 the neurons' input at rest (xbar0 = [1, 0, ...]: no tracking error, no velocity,
+    z0 = V's bias row), so that at rest nu is the bias row of W alone (``ZERO_AT_REST``)."""
     n_in, n_h = V.shape
     sig[0] = 1.0
     for j in range(n_h):
@@ -117,7 +121,7 @@ def forward(W, V, xbar, z, sig, dsig, nu):
             a += V[k, j] * xbar[k]
         z[j] = a
         t = np.tanh(a)
-        sig[1 + j] = t
+        sig[1 + j] = t - np.tanh(V[0, j]) if rest else t
         dsig[j] = 1.0 - t * t
     for i in range(W.shape[1]):
         a = 0.0
@@ -127,10 +131,15 @@ def forward(W, V, xbar, z, sig, dsig, nu):
 
 
 @njit(cache=True)
-def weight_rates(W, V, V0, xbar, z, sig, dsig, r, kappa, Wdot, Vdot):
+def weight_rates(W, V, V0, xbar, z, sig, dsig, r, kappa, Wdot, Vdot, rest=False):
     """The unprojected rates without the Gammas:
     Wdot = (sigma - sigma' V^T xbar) r - kappa |r| W,
     Vdot = xbar (r W^T sigma') - kappa |r| (V - V0).
+
+    ``rest`` (:func:`forward`'s hidden neurons zero at rest, sigma(V^T xbar) - sigma(V^T
+    xbar0)): the same laws with that regressor's derivative in V, sigma'(z) xbar^T -
+    sigma'(z0) xbar0^T: W's Taylor term is sigma'(z) z - sigma'(z0) z0, and V's bias row gets
+    (sigma'(z) - sigma'(z0)) in place of sigma'(z).
 
     V's e-modification leaks toward its random start V0, not 0: toward 0 it slowly erases
     the hidden layer when nothing excites it (|V|_F fell from 2.0 to 0.08 over a 10 min
@@ -145,15 +154,22 @@ def weight_rates(W, V, V0, xbar, z, sig, dsig, r, kappa, Wdot, Vdot):
     rn = np.sqrt(rn)
     for j in range(n_h + 1):
         a = sig[j] - (dsig[j - 1] * z[j - 1] if j > 0 else 0.0)
+        if rest and j > 0:
+            t0 = np.tanh(V[0, j - 1])
+            a += (1.0 - t0 * t0) * V[0, j - 1]
         for i in range(m):
             Wdot[j, i] = a * r[i] - kappa * rn * W[j, i]
     for j in range(n_h):
         g = 0.0  # (r W^T sigma')_j = dsig_j sum_i r_i W[j + 1, i]
         for i in range(m):
             g += r[i] * W[j + 1, i]
-        g *= dsig[j]
+        d0 = 0.0
+        if rest:
+            t0 = np.tanh(V[0, j])
+            d0 = 1.0 - t0 * t0
         for k in range(n_in):
-            Vdot[k, j] = xbar[k] * g - kappa * rn * (V[k, j] - V0[k, j])
+            dk = xbar[k] * dsig[j] - (d0 if k == 0 else 0.0)
+            Vdot[k, j] = dk * g - kappa * rn * (V[k, j] - V0[k, j])
 
 
 @njit(cache=True)
@@ -220,6 +236,13 @@ def limited(uv, mg, tan_tilt):
 # measured: on, the helical start-up (3 % of samples limited) costs 0.34 -> 0.44 cm; the
 # conversion's limits (above) and the hedged attitude model are enough on the steps
 HOLD = False
+# zero at rest (compile-time switch, issue 18's steps; forward): the hidden neurons output
+# tanh(z) - tanh(z0), 0 at rest (no tracking error, no velocity), so that the force the
+# network holds at rest is its bias row alone, the tuned MRAC's theta_1. Without it the hidden
+# rows learnt in a transient keep a force at rest (W_h . tanh(z0)) that their own law hardly
+# moves there (its regressor tanh(z0) - z0 tanh'(z0) = O(z0^3)), left to the bias row to
+# integrate away on the slow tail of the bias adaptation (docs/bench.md, "The steps")
+ZERO_AT_REST = True
 C_G = levels.N_POS_CFG
 C_GW, C_GV, C_KAPPA, C_WMAX, C_VMAX, C_EPS, C_SCALE, C_PB = (C_G + k for k in (0, 1, 2, 3, 4, 5,
                                                                            6, 8))
@@ -274,7 +297,7 @@ def tick(law, x, ref, out):
     for i in range(3):  # each input held in [-1, 1]: see docs/nnmrac-lyap.md, "Inputs"
         xbar[1 + i] = min(max((x[i] - ref[REF_P + i]) / se, -1.0), 1.0)
         xbar[4 + i] = min(max(x[3 + i] / sv, -1.0), 1.0)
-    forward(W, V, xbar, z, sig, dsig, nu)
+    forward(W, V, xbar, z, sig, dsig, nu, ZERO_AT_REST)
     for i in range(3):
         c = cfg[mrac.N_CFG * i:mrac.N_CFG * (i + 1)]
         xm = st[mrac.N_STATE * i + mrac.S_XM:mrac.N_STATE * i + mrac.S_XM + 2]
@@ -301,7 +324,7 @@ def tick(law, x, ref, out):
             r[i] = 0.0
     h = cfg[mrac.C_H]
     V0 = cfg[C_V0:C_V0 + n_v].reshape((n_in, n_h))
-    weight_rates(W, V, V0, xbar, z, sig, dsig, r, cfg[C_KAPPA], Wdot, Vdot)
+    weight_rates(W, V, V0, xbar, z, sig, dsig, r, cfg[C_KAPPA], Wdot, Vdot, ZERO_AT_REST)
     projected_step(st[S_W:s_v], w[o:o + n_w], cfg[C_GW], h, cfg[C_WMAX], cfg[C_EPS])
     projected_step(st[s_v:s_u], w[o + n_w:o + n_w + n_v], cfg[C_GV], h, cfg[C_VMAX], cfg[C_EPS])
     out[CMD_U1] = convert_thrust_first(uv, ref[REF_YAW], x[2], cfg[mrac.N_AX_CFG:sh],
