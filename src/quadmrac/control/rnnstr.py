@@ -194,13 +194,17 @@ def attitude_tick(law, x, cmd, out):
         yp = previous_output(cfg, st, q, m, i)
         if rest:  # the online change taken off at rest: + net_w0(x_rest) - net_w(x_rest)
             W1o, b1o, W2o, b2o = flat_weights(cfg, c_w0 + i * n_w, n_in, n_h, n_out)
-            u = (rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, yp, mem[1],
-                             np.inf)
-                 + rnnstr_step(W1o, b1o, W2o, b2o, x_min, x_max, y_min, y_max, r, r, r,
-                               mem[1], np.inf)
+            d = (rnnstr_step(W1o, b1o, W2o, b2o, x_min, x_max, y_min, y_max, r, r, r,
+                             mem[1], np.inf)
                  - rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, r, r, mem[1],
-                               np.inf))
-            v[i] = min(max(u, -u_lim), u_lim)
+                               np.inf))  # exactly 0 while w = w0
+            u = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, yp, mem[1],
+                            np.inf) + d
+            if u > u_lim:  # as rnnstr_step clips (a NaN stays NaN)
+                u = u_lim
+            elif u < -u_lim:
+                u = -u_lim
+            v[i] = u
         else:
             v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, yp, mem[1],
                                u_lim)
