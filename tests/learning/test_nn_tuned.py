@@ -35,9 +35,11 @@ MEASURED = {
     # since the prefilter's start at the vehicle and the attitude-lag lead (issue 18,
     # tuned.PREFILTER_FROM_VEHICLE, tuned.ATTITUDE_LAG_S)
     ("helical", "mrac"): 0.00264, ("helical", "nnmrac-offline"): 0.00255,
-    ("helical", "nnmrac-online"): 0.00266,  # attitude networks online (issue 10 item 6)
+    # attitude networks online (issue 10 item 6); their learnt change zero at rest and the
+    # position network's change zero at rest (rnnstr / nnmrac ZERO_AT_REST): 0.00266, 0.00272
+    ("helical", "nnmrac-online"): 0.00254,
     ("main", "mrac"): 0.00272, ("main", "nnmrac-offline"): 0.00263,
-    ("main", "nnmrac-online"): 0.00272,
+    ("main", "nnmrac-online"): 0.00264,
 }
 
 
