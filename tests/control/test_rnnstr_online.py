@@ -183,13 +183,16 @@ def _w0_norms(nets):
 
 def test_robust_modifications_act_on_the_attitude_networks():
     """The [robust] attitude choice reaches the online networks (issue 11): a projection bound
-    of 1e-4 keeps every axis' |w - w0| on it, where the unmodified rule moves further; a
-    strong sigma-modification pulls the weights back towards w0."""
+    of 5e-5 keeps every axis' |w - w0| on it, where the unmodified rule moves further; a
+    strong sigma-modification pulls the weights back towards w0 (the tuned rule's own leak
+    inside the dead zone, REST_LEAK, off in the unmodified flight)."""
     sc = load_scenario("main-unmatched-fast")
     stack = get_stack("nnmrac-online", "tuned")
-    norms = _w0_norms(load_weights(profile="tuned"))
-    free = simulate(sc.with_(robust={"attitude": "none"}), stack, duration=8.0)
-    bound = 1e-4
+    nets = load_weights(profile="tuned")
+    norms = _w0_norms(nets)
+    free = simulate(sc.with_(robust={"attitude": "none"}), stack, duration=8.0,
+                    weights={**nets, "attitude_rest_leak": 0.0})
+    bound = 5e-5  # 1e-4 until the position network's change was zero at rest (d_free 2.9e-4)
     proj = simulate(sc.with_(robust={"attitude": "projection", "attitude_nn_bound": bound}),
                     stack, duration=8.0)
     leak = simulate(sc.with_(robust={"attitude": "sigma", "attitude_nn_sigma": 50.0}), stack,
@@ -203,25 +206,28 @@ def test_robust_modifications_act_on_the_attitude_networks():
     assert d_leak[-1].max() < 0.5 * d_free[-1].max()
 
 
-def test_tuned_online_change_is_zero_at_rest():
-    """ZERO_AT_REST (tuned): with the weights moved as online steps move them, the moments
-    at rest on the command (r = y = y(k-1)) are the offline networks' exactly; away from rest
-    the moved networks act (net_w(x) + net_w0(x_rest) - net_w(x_rest)). Paper: off."""
+
+def test_tuned_weights_leak_toward_the_offline_ones_inside_the_dead_zone():
+    """REST_LEAK (tuned): a tick whose error is inside the dead zone relaxes w - w0 by
+    1 / (1 + h REST_LEAK); an axis past it takes its step instead. Paper: no leak."""
     nets = load_weights(profile="tuned")
     law, x0, cmd = _law("tuned", nets)
-    assert R.ZERO_AT_REST and law.cfg[_layout(law)[5] + 5] == 1.0
+    c_on, n_w = _layout(law)[5], _layout(law)[4]
+    assert law.cfg[c_on + 5] == R.REST_LEAK > 0.0
     paper = _law("paper", load_weights(profile="paper"))[0]
     assert paper.cfg[_layout(paper)[5] + 5] == 0.0
-    n_w = _layout(law)[4]
-    start = law.state.copy()
-    out0, out1 = np.zeros(4), np.zeros(4)
-    R.attitude_tick_online(law, x0, cmd, out0)  # the offline weights
-    xr = np.r_[0.0, 0.0, 0.0, start[R._S_MEM + 1]]  # axis 0's input at rest
-    law.state[:] = start
+    out = np.zeros(4)
+    R.attitude_tick_online(law, x0, cmd, out)  # the first tick takes no step
+    w0 = law.cfg[c_on + R._N_ON_CFG:c_on + R._N_ON_CFG + 3 * n_w].copy()
     rng = np.random.default_rng(4)
-    law.state[R._S_NETS:R._S_NETS + 3 * n_w] += rng.normal(0.0, 0.05, 3 * n_w)
-    moved = _raw_output(law, 0, xr)
-    R.attitude_tick_online(law, x0, cmd, out1)
-    np.testing.assert_allclose(out1, out0, rtol=0.0, atol=1e-12)
-    law.state[:] = start
-    assert abs(moved - _raw_output(law, 0, xr)) > 1e-3  # the moved network alone differs
+    law.state[R._S_NETS:R._S_NETS + 3 * n_w] = w0 + rng.normal(0.0, 1e-3, 3 * n_w)
+    moved = law.state[R._S_NETS:R._S_NETS + 3 * n_w] - w0
+    _set_error(law, x0, 0, 0.004)  # axis 0 past the threshold, 1 and 2 at 0
+    R.attitude_tick_online(law, x0, cmd, out)
+    h = law.cfg[mrac.N_CFG * 1 + mrac.C_H]
+    assert h == pytest.approx(nets["attitude_sample_time"])
+    now = law.state[R._S_NETS:R._S_NETS + 3 * n_w] - w0
+    np.testing.assert_allclose(now[n_w:], moved[n_w:] / (1.0 + h * R.REST_LEAK), rtol=1e-9)
+    d0 = now[:n_w] - moved[:n_w]  # axis 0: its step, not the leak
+    assert np.abs(d0).max() > 0.0
+    assert not np.allclose(now[:n_w], moved[:n_w] / (1.0 + h * R.REST_LEAK), rtol=1e-3)

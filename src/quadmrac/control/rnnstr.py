@@ -180,10 +180,6 @@ def attitude_tick(law, x, cmd, out):
     unwind(law, q, cmd, v)
     mrac.quaternion_vector_rate(q, x, m)  # m: scratch until the moments below
     u_lim = cfg[_C_ULIM]
-    # the online law's change of its networks zero at rest (its cfg flag, ZERO_AT_REST)
-    c_on = _C_NETS + 3 * n_rng
-    c_w0 = c_on + _N_ON_CFG
-    rest = law.id == _ONLINE_ID and cfg[c_on + 5] != 0.0
     for i in range(3):
         c = _C_NETS + i * n_rng
         x_min, x_max, y_min, y_max = flat_ranges(cfg, c, n_in, n_out)
@@ -191,23 +187,8 @@ def attitude_tick(law, x, cmd, out):
         W1, b1, W2, b2 = flat_weights(st, s, n_in, n_h, n_out)
         y, r = q[1 + i], cmd[CMD_QD + 1 + i]
         mem = st[_S_MEM + 2 * i:_S_MEM + 2 * i + 2]
-        yp = previous_output(cfg, st, q, m, i)
-        if rest:  # the online change taken off at rest: + net_w0(x_rest) - net_w(x_rest)
-            W1o, b1o, W2o, b2o = flat_weights(cfg, c_w0 + i * n_w, n_in, n_h, n_out)
-            d = (rnnstr_step(W1o, b1o, W2o, b2o, x_min, x_max, y_min, y_max, r, r, r,
-                             mem[1], np.inf)
-                 - rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, r, r, mem[1],
-                               np.inf))  # exactly 0 while w = w0
-            u = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, yp, mem[1],
-                            np.inf) + d
-            if u > u_lim:  # as rnnstr_step clips (a NaN stays NaN)
-                u = u_lim
-            elif u < -u_lim:
-                u = -u_lim
-            v[i] = u
-        else:
-            v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y, yp, mem[1],
-                               u_lim)
+        v[i] = rnnstr_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, r, y,
+                           previous_output(cfg, st, q, m, i), mem[1], u_lim)
         mem[0] = y
         mem[1] = v[i]
         si = st[mrac.N_STATE * i:mrac.N_STATE * (i + 1)]
@@ -295,23 +276,25 @@ ATTITUDE_TUNED = LawSpec("rnnstr-att", 12,
 # 2 J wn^2, the matched gain), i.e. the change of u the profile's linear law would make to
 # remove e; eq. 27's input gain is positive, so the sign is right. Below the threshold nothing
 # changes (a dead zone); no step when u(k-1) was clipped (that error is not the network's).
-# Extra cfg after ATTITUDE's: [lr, threshold, k1 (3), zero at rest], then the offline weights (for the log
+# Extra cfg after ATTITUDE's: [lr, threshold, k1 (3), leak], then the offline weights (for the log
 # of how far the weights moved). Extra state after the networks: the last input of each axis
 # (4 x 3), a flag (the first tick has no previous input), the number of steps taken.
 #
-# Zero at rest (tuned, ``ZERO_AT_REST``; issue 18's steps): the networks' output is
-# net_w(x) + net_w0(x_rest) - net_w(x_rest), x_rest = [r, r, r, u(k-1)] the input at rest
-# on the command, so that what the online steps learn changes the loop's response but not
-# its output at rest, which stays the offline networks'. The steps' transient takes 79 steps
-# of the q2 network (|w - w0| / |w0| = 1.8e-5), which left an attitude offset at rest, about
-# -1.1 mN of x force after the 0.5 m step; the position teacher integrates that away only on
-# the slow tail of its bias adaptation (docs/bench.md, "The steps").
+# Leak inside the dead zone (tuned, ``REST_LEAK`` [1/s]; issue 18's steps): on a tick whose
+# error is inside the dead zone the weights relax toward the offline ones,
+# w - w0 <- (w - w0) / (1 + h REST_LEAK), so that what the rule learnt from errors past it is
+# kept only while such errors recur. Without it a change learnt in a transient stays for
+# good once the errors are back under the threshold: the 0.5 m step's transient takes 79
+# steps of the q2 network (|w - w0| / |w0| = 1.8e-5), which left an attitude offset at rest
+# worth -1.1 mN of x force (an attitude error under 0.0005, never unlearnt), which the
+# position teacher integrates away only on the slow tail of its bias adaptation
+# (docs/bench.md, "The steps"). Paper: 0 (the rule as printed). The weights dict's
+# "attitude_rest_leak" overrides it (as "attitude_learning_rate" the rate).
 ONLINE_THRESHOLD = 0.0005
 ONLINE_LEARNING_RATE = 0.01  # tuned: 0.1 made the helix (NaN) and the matched survey (28 m) diverge
 ONLINE_LOG_NAMES = ("ref_q1", "ref_q2", "ref_q3", "dw_q1", "dw_q2", "dw_q3", "online_steps")
-ZERO_AT_REST = True
-_ONLINE_ID = 13
-_N_ON_CFG = 6  # lr, threshold, k1 (3), zero at rest (1: on)
+REST_LEAK = 2.0
+_N_ON_CFG = 6  # lr, threshold, k1 (3), the leak inside the dead zone [1/s]
 _N_ON_STATE = 14  # inputs (12), flag, steps
 
 
@@ -360,6 +343,11 @@ def attitude_tick_online(law, x, cmd, out):
                 if ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xp, err,
                                           lr / g, 0.0):
                     st[s_on + 13] += 1.0
+            elif abs(e) <= thr and cfg[c_on + 5] > 0.0:  # inside the dead zone: the leak
+                k = 1.0 / (1.0 + cfg[mrac.N_CFG * i + mrac.C_H] * cfg[c_on + 5])
+                w0 = cfg[c_w0 + i * n_w:c_w0 + (i + 1) * n_w]
+                for j in range(n_w):
+                    wv[j] = w0[j] + k * (wv[j] - w0[j])
             if code != robust.NONE and code != robust.DEADZONE:
                 robust.weights_modify(code, wv, w_prev, cfg[c_w0 + i * n_w:c_w0 + (i + 1) * n_w],
                                       cfg[mrac.N_CFG * i + mrac.C_H], rob[2], abs(e), rob[3],
@@ -404,8 +392,8 @@ def build_online(params, dt, x0, networks=None, tuned_profile: bool = False) -> 
     n_w = sum(c.W1.size + c.b1.size + c.W2.size + c.b2.size
               for c in networks["attitude_controllers"])
     w0 = base.state[_S_NETS:_S_NETS + n_w]
-    rest = float(tuned_profile and ZERO_AT_REST)
-    cfg = np.concatenate([base.cfg, [lr, ONLINE_THRESHOLD], k1, [rest], w0, np.zeros(robust.N_NN)])
+    leak = float(networks.get("attitude_rest_leak", REST_LEAK)) if tuned_profile else 0.0
+    cfg = np.concatenate([base.cfg, [lr, ONLINE_THRESHOLD], k1, [leak], w0, np.zeros(robust.N_NN)])
     state = np.concatenate([base.state, np.zeros(_N_ON_STATE)])
     n_in, n_h, n_out = (int(v) for v in base.icfg[:3])
     n_axis = n_h * n_in + n_h + n_out * n_h + n_out  # one axis' network (w_prev in work)
@@ -431,7 +419,6 @@ ATTITUDE_ONLINE = LawSpec(
     ONLINE_LOG_NAMES, log_online,
     "RNN-STR attitude, controller networks updated online past the 0.0005 dead zone "
     "(section III-E)", neural=True, period=period, robust=set_robust_online)
-assert ATTITUDE_ONLINE.id == _ONLINE_ID  # attitude_tick tells the online law by its id
 
 # the tuned profile: the same tick; the tuned networks, reference model and gain k1
 ATTITUDE_ONLINE_TUNED = LawSpec(
