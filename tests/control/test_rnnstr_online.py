@@ -117,7 +117,8 @@ def test_above_threshold_moves_u_prev_by_lr_times_k1_e(case, e):
         assert np.array_equal(_weights(law, a), w_before[a])
     row = np.zeros(len(R.ONLINE_LOG_NAMES))
     R.log_online(law, row)
-    w0 = law.cfg[c_on + 5:c_on + 5 + w_before[0].size]  # the offline weights of axis 0
+    c_w0 = c_on + R._N_ON_CFG  # the offline weights of axis 0
+    w0 = law.cfg[c_w0:c_w0 + w_before[0].size]
     assert row[3] == pytest.approx(np.linalg.norm(_weights(law, 0) - w0) / np.linalg.norm(w0),
                                    rel=1e-12)
     assert row[3] > 0 and row[4] == row[5] == 0.0 and row[6] == 1.0
@@ -182,13 +183,16 @@ def _w0_norms(nets):
 
 def test_robust_modifications_act_on_the_attitude_networks():
     """The [robust] attitude choice reaches the online networks (issue 11): a projection bound
-    of 1e-4 keeps every axis' |w - w0| on it, where the unmodified rule moves further; a
-    strong sigma-modification pulls the weights back towards w0."""
+    of 5e-5 keeps every axis' |w - w0| on it, where the unmodified rule moves further; a
+    strong sigma-modification pulls the weights back towards w0 (the tuned rule's own leak
+    inside the dead zone, REST_LEAK, off in the unmodified flight)."""
     sc = load_scenario("main-unmatched-fast")
     stack = get_stack("nnmrac-online", "tuned")
-    norms = _w0_norms(load_weights(profile="tuned"))
-    free = simulate(sc.with_(robust={"attitude": "none"}), stack, duration=8.0)
-    bound = 1e-4
+    nets = load_weights(profile="tuned")
+    norms = _w0_norms(nets)
+    free = simulate(sc.with_(robust={"attitude": "none"}), stack, duration=8.0,
+                    weights={**nets, "attitude_rest_leak": 0.0})
+    bound = 5e-5  # 1e-4 until the position network's change was zero at rest (d_free 2.9e-4)
     proj = simulate(sc.with_(robust={"attitude": "projection", "attitude_nn_bound": bound}),
                     stack, duration=8.0)
     leak = simulate(sc.with_(robust={"attitude": "sigma", "attitude_nn_sigma": 50.0}), stack,
@@ -200,3 +204,30 @@ def test_robust_modifications_act_on_the_attitude_networks():
     assert d_free.max() > 3 * bound
     assert d_proj.max() <= bound * (1 + 1e-9)
     assert d_leak[-1].max() < 0.5 * d_free[-1].max()
+
+
+
+def test_tuned_weights_leak_toward_the_offline_ones_inside_the_dead_zone():
+    """REST_LEAK (tuned): a tick whose error is inside the dead zone relaxes w - w0 by
+    1 / (1 + h REST_LEAK); an axis past it takes its step instead. Paper: no leak."""
+    nets = load_weights(profile="tuned")
+    law, x0, cmd = _law("tuned", nets)
+    c_on, n_w = _layout(law)[5], _layout(law)[4]
+    assert law.cfg[c_on + 5] == R.REST_LEAK > 0.0
+    paper = _law("paper", load_weights(profile="paper"))[0]
+    assert paper.cfg[_layout(paper)[5] + 5] == 0.0
+    out = np.zeros(4)
+    R.attitude_tick_online(law, x0, cmd, out)  # the first tick takes no step
+    w0 = law.cfg[c_on + R._N_ON_CFG:c_on + R._N_ON_CFG + 3 * n_w].copy()
+    rng = np.random.default_rng(4)
+    law.state[R._S_NETS:R._S_NETS + 3 * n_w] = w0 + rng.normal(0.0, 1e-3, 3 * n_w)
+    moved = law.state[R._S_NETS:R._S_NETS + 3 * n_w] - w0
+    _set_error(law, x0, 0, 0.004)  # axis 0 past the threshold, 1 and 2 at 0
+    R.attitude_tick_online(law, x0, cmd, out)
+    h = law.cfg[mrac.N_CFG * 1 + mrac.C_H]
+    assert h == pytest.approx(nets["attitude_sample_time"])
+    now = law.state[R._S_NETS:R._S_NETS + 3 * n_w] - w0
+    np.testing.assert_allclose(now[n_w:], moved[n_w:] / (1.0 + h * R.REST_LEAK), rtol=1e-9)
+    d0 = now[:n_w] - moved[:n_w]  # axis 0: its step, not the leak
+    assert np.abs(d0).max() > 0.0
+    assert not np.allclose(now[:n_w], moved[:n_w] / (1.0 + h * R.REST_LEAK), rtol=1e-3)
