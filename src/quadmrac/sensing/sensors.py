@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..model.plant import kernel
+from ..numba_cache import njit
 
 # Every compiled function of sensing/ is compiled without Numba's runtime (NRT): none of them
 # allocates, and without the runtime Numba does not reference-count the arrays they take apart
@@ -40,9 +40,14 @@ from ..model.plant import kernel
 # added to one of them does not compile, which keeps them allocation-free. Rule: they return
 # scalars (or nothing), never an array: their callers, compiled with the runtime, would
 # release a reference to it that was never taken, and free the array under the flight
-# (tests/test_runtime_free.py and tests/sensing/test_loop.py check both). The same decorator
-# as the plant step's (model.plant.kernel).
-compiled = kernel
+# (tests/test_runtime_free.py and tests/sensing/test_loop.py check both). The plant step's
+# decorator (model.plant.kernel) plus forceinline (LLVM's alwaysinline): every sensing function
+# is inlined into its caller, so a sensing step is one function (sense, itself called through
+# the one non-inlined wrapper of sim/step.py). Called, each passed its arrays as flattened
+# structs on the stack (7-11 words an array: a predict call pushed about 60, ekf_step's
+# self time was mostly those pushes): inlined, the sensing part of a mocap + EKF plant step
+# costs about 17 % less, the flights bit for bit the same (docs/sensors.md, Speed).
+compiled = njit(cache=True, _nrt=False, forceinline=True)
 
 # cfg (float)
 C_DT, C_G, C_T_IMU, C_GYR_SIG, C_ACC_SIG, C_GYR_BW, C_ACC_BW = range(7)
