@@ -13,7 +13,9 @@ from scipy.stats import chi2
 from quadmrac.sensing import config as C
 from quadmrac.sensing.complementary import cf_step  # noqa: F401 (compiled with the module)
 from quadmrac.sensing.ekf import (
+    E_F,
     E_OUT,
+    E_U,
     SMALL_ANGLE2,
     inject,
     predict,
@@ -23,7 +25,7 @@ from quadmrac.sensing.ekf import (
     update_yaw,
 )
 from quadmrac.sensing.sense import build, reads_only_at_ticks, sense, specific_force
-from quadmrac.sensing.sensors import I_N_EST, I_OUT, S_BG, S_IMU
+from quadmrac.sensing.sensors import C_ACC_SIG, C_GYR_SIG, I_N_EST, I_OUT, S_BG, S_IMU
 
 DT = 0.001
 G = 9.81
@@ -230,13 +232,17 @@ def _run(s, xs, every, est, cov, bias):
             m += 1
 
 
-def _flight(preset, seed, n, every=100, perturb=True, sensors=None, est=None):
+def _flight(preset, seed, n, every=100, perturb=True, sensors=None, est=None, ticks=False):
+    """``ticks``: read only at filter ticks, as the flight loop does (reads_only_at_ticks: the
+    output predictor off and the IMU's white noise drawn per filter period)."""
     xs = np.zeros((n, 13))
     x0 = np.zeros(13)
     x0[2], x0[6] = 5.0, 1.0
     _truth(n, DT, G, x0, xs)
     cfg = C.parse(sensors or {"preset": preset}, est)
     s = build(cfg, DT, seed, xs[0], G)
+    if ticks:
+        assert reads_only_at_ticks(s, every, 0, 0)
     if perturb:  # an initial estimate drawn from the initial covariance
         rng = np.random.default_rng([seed, 99])
         e = rng.multivariate_normal(np.zeros(9), s.ring_P[0][:9, :9])
@@ -261,25 +267,27 @@ def _errors(xs, est, bias):
     return e
 
 
+@pytest.mark.parametrize("ticks", [False, True], ids=["per-sample", "period-draws"])
 @pytest.mark.parametrize("preset, n_runs", [("mocap", 25), ("rtk", 15)])
-def test_nees_within_chi_square_bounds(preset, n_runs):
+def test_nees_within_chi_square_bounds(preset, n_runs, ticks):
     n = 20_000
     nees = []
     for seed in range(n_runs):
-        xs, est, cov, bias = _flight(preset, seed, n, every=500)
+        xs, est, cov, bias = _flight(preset, seed, n, every=500, ticks=ticks)
         e = _errors(xs, est, bias)
         nees.append([e[i] @ np.linalg.solve(cov[i], e[i]) for i in range(len(e))])
     anees = np.mean(nees, axis=0)[1:]  # average over the runs, at each time after t = 0
     lo, hi = chi2.ppf([0.005, 0.995], 15 * n_runs) / n_runs
     inside = np.mean((anees > lo) & (anees < hi))
-    print(f"{preset}: ANEES mean {anees.mean():.2f} (15 expected), bounds [{lo:.2f}, {hi:.2f}], "
+    print(f"{preset} ({'period draws' if ticks else 'per sample'}): ANEES mean "
+          f"{anees.mean():.2f} (15 expected), bounds [{lo:.2f}, {hi:.2f}], "
           f"inside {inside:.0%}")
     assert inside >= 0.9
     assert lo < anees.mean() < hi
 
 
-def _rmse(preset, seed=0, n=30_000):
-    xs, est, _cov, bias = _flight(preset, seed, n, every=10, perturb=False)
+def _rmse(preset, seed=0, n=30_000, ticks=False):
+    xs, est, _cov, bias = _flight(preset, seed, n, every=10, perturb=False, ticks=ticks)
     e = _errors(xs, est, bias)[len(xs) // 6:]  # after 5 s
     return (np.sqrt(np.mean(np.sum(e[:, 0:3] ** 2, 1))),
             np.degrees(np.sqrt(np.mean(np.sum(e[:, 6:9] ** 2, 1)))))
@@ -332,13 +340,16 @@ def test_output_predictor_off_changes_nothing_read_at_ticks(kind):
     """reads_only_at_ticks: with reads every 10, 5, 20 steps and the filter every 5 the output
     predictor goes off, and the estimate at every filter tick, the rates and the specific
     force at every step are bit for bit those with it on; between ticks p, v, q are held.
-    A read every 2 steps keeps it on."""
+    A read every 2 steps keeps it on. (On an IMU without white noise: with it, the output
+    predictor off also draws the noise per filter period, other draws of the same
+    distribution: test_period_draws_have_the_per_sample_distribution.)"""
     n = 2000
     xs = np.zeros((n, 13))
     x0 = np.zeros(13)
     x0[2], x0[6] = 5.0, 1.0
     _truth(n, DT, G, x0, xs)
-    cfg = C.parse({"preset": "mocap"}, {"kind": kind})
+    cfg = C.parse({"preset": "mocap", "imu": {"gyro_noise_density": 0.0,
+                                              "accel_noise_density": 0.0}}, {"kind": kind})
     on, off = build(cfg, DT, 3, xs[0], G), build(cfg, DT, 3, xs[0], G)
     assert on.icfg[I_N_EST] == 5 and on.icfg[I_OUT] == 1
     assert not reads_only_at_ticks(on, 10, 2, 20) and on.icfg[I_OUT] == 1
@@ -352,6 +363,65 @@ def test_output_predictor_off_changes_nothing_read_at_ticks(kind):
     assert not np.array_equal(ea[~tick, 0:10], eb[~tick, 0:10])  # the predictor did move them
     held = np.flatnonzero(~tick)
     assert np.array_equal(eb[held, 0:10], eb[held - held % 5, 0:10])
+
+
+@njit
+def _at_ticks(s, n, x, out):
+    xh = np.zeros(13)
+    j = 0
+    for k in range(n):
+        sense(s, k, x, xh)
+        if k > 0 and k % 5 == 0:
+            for a in range(6):
+                out[j, a] = s.est[E_U + a]  # the period's IMU average, the filter's input
+            for a in range(3):
+                out[j, 6 + a] = s.state[S_IMU + a]  # the tick's gyro sample: the laws' rates
+                out[j, 9 + a] = s.est[E_F + a]  # the low-passed specific force
+            j += 1
+
+
+def test_period_draws_have_the_per_sample_distribution():
+    """With the output predictor off, the white noise of a filter period's IMU samples is drawn
+    once per period (the tick's own sample, the others' sum and their share in the
+    specific-force low-pass, jointly Gaussian): what is read at the ticks has the per-sample
+    model's distribution. 80,000 periods of a rotating vehicle (0.37 rad/s), no bias: the std
+    of the filter's input is sigma / sqrt(5) (gyro and accel), the tick's gyro sample sigma,
+    its correlation with the period's mean 1 / sqrt(5), and the std, the correlation with the
+    period's mean and the lag-1 autocorrelation of the low-passed specific force are those of
+    the per-sample draws (within 3 % / 0.02)."""
+    cfg = C.parse({"preset": "mocap", "imu": {"gyro_bias_walk": 0.0, "accel_bias_walk": 0.0,
+                                              "gyro_bias_initial": 0.0,
+                                              "accel_bias_initial": 0.0},
+                   "position": {"rate_hz": 1.0}, "heading": {"rate_hz": 1.0}}, None)
+    x = np.zeros(13)
+    x[2], x[6], x[10], x[11], x[12] = 5.0, 1.0, 0.3, -0.2, 0.1
+    n = 400_000
+    stats = []
+    for period in (False, True):
+        s = build(cfg, DT, 7, x, G)
+        assert reads_only_at_ticks(s, 5, 0, 0)
+        if not period:
+            s.icfg[I_OUT] = 1  # the output predictor on: the noise drawn per sample
+        out = np.zeros((n // 5, 12))
+        _at_ticks(s, n + 1, x, out)
+        d = out[200:] - out[200:].mean(0)
+        c = np.corrcoef(d.T)
+        stats.append((d.std(0), np.array([c[6 + a, a] for a in range(3)]),
+                      np.array([c[9 + a, 3 + a] for a in range(3)]),
+                      np.array([np.corrcoef(d[1:, 9 + a], d[:-1, 9 + a])[0, 1]
+                                for a in range(3)])))
+    sg, sa = s.cfg[C_GYR_SIG], s.cfg[C_ACC_SIG]
+    for std, c_rate, _, _ in stats:
+        np.testing.assert_allclose(std[0:3], sg / math.sqrt(5), rtol=0.03)
+        np.testing.assert_allclose(std[3:6], sa / math.sqrt(5), rtol=0.03)
+        np.testing.assert_allclose(std[6:9], sg, rtol=0.03)
+        np.testing.assert_allclose(c_rate, 1 / math.sqrt(5), atol=0.02)
+    (std0, _, cf0, lag0), (std1, _, cf1, lag1) = stats
+    print(f"specific force: std {std0[9:12]} / {std1[9:12]}, corr with the mean {cf0} / {cf1}, "
+          f"lag 1 {lag0} / {lag1} (per sample / period draws)")
+    np.testing.assert_allclose(std1[9:12], std0[9:12], rtol=0.03)
+    np.testing.assert_allclose(cf1, cf0, atol=0.02)
+    np.testing.assert_allclose(lag1, lag0, atol=0.02)
 
 
 def test_complementary_filter_tracks():
@@ -396,8 +466,9 @@ def test_the_filter_rate_averages_the_imu_exactly():
         assert np.abs(e[:, 0:9]).max() < tol, rate
 
 
+@pytest.mark.parametrize("ticks", [False, True], ids=["per-sample", "period-draws"])
 @pytest.mark.parametrize("preset", ["mocap", "rtk"])
-def test_estimation_rmse_at_the_kalman_bound(preset):
+def test_estimation_rmse_at_the_kalman_bound(preset, ticks):
     # the filter's position error on the smooth motion (after 5 s; the RMS over seeds 0-3)
     # against the linear Kalman filter's at hover with the same Q, R, P0 and rates
     # (sensing.kalman_bound): measured 1.05 (mocap) and 1.06 (rtk) of it; the same filter
@@ -407,7 +478,8 @@ def test_estimation_rmse_at_the_kalman_bound(preset):
 
     bound = position_bound_m(C.parse({"preset": preset}, None))
     assert bound == pytest.approx({"mocap": 2.728e-4, "rtk": 9.908e-3}[preset], rel=1e-3)
-    pos = np.array([_rmse(preset, seed)[0] for seed in range(4)])
+    pos = np.array([_rmse(preset, seed, ticks=ticks)[0] for seed in range(4)])
     rms = math.sqrt(np.mean(pos ** 2))
-    print(f"{preset}: {np.round(pos * 1000, 3)} mm, RMS {rms / bound:.3f} of the bound")
+    print(f"{preset} ({'period draws' if ticks else 'per sample'}): {np.round(pos * 1000, 3)} "
+          f"mm, RMS {rms / bound:.3f} of the bound")
     assert 0.9 * bound < rms < 1.2 * bound

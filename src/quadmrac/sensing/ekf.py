@@ -46,7 +46,9 @@ from ..model.quaternion import matrix_into
 
 from .sensors import (
     compiled,
+    C_ACC_SIG,
     C_G,
+    C_GYR_SIG,
     C_Q_A,
     C_Q_BA,
     C_Q_BG,
@@ -54,14 +56,17 @@ from .sensors import (
     C_R_HDG,
     C_R_POS,
     C_R_VEL,
+    C_S_SUM,
     C_T_EST,
     C_T_IMU,
     I_N_EST,
+    I_OUT,
     I_VEL,
     K_FREE,
     K_HDG,
     K_POS,
     S_IMU,
+    S_NSUM,
     deliver,
     wrap,
     yaw_of,
@@ -351,6 +356,14 @@ def ekf_step(s, k):
 
 
 @compiled
+def period_draws_on(s):
+    """Whether the IMU's white noise is drawn per filter period (sensors.period_draws: the
+    output predictor off, a period of more than one IMU sample, and white noise)."""
+    return (s.icfg[I_OUT] == 0 and s.cfg[C_S_SUM] > 0.0
+            and (s.cfg[C_GYR_SIG] > 0.0 or s.cfg[C_ACC_SIG] > 0.0))
+
+
+@compiled
 def accumulate(s, k):
     """Add the IMU sample of plant step k to the estimator period's average (the gyro's mean;
     the specific force rotated into the period's first body frame by the integrated gyro,
@@ -373,6 +386,9 @@ def accumulate(s, k):
     if not tick:
         return False
     if k != 0:
+        if period_draws_on(s):  # the other samples' white noise, drawn at the tick
+            for a in range(6):
+                est[E_ACC + a] += st[S_NSUM + a]
         c = est[E_NACC]
         for a in range(6):
             est[E_U + a] = est[E_ACC + a] / c

@@ -36,6 +36,7 @@ from .ekf import (
     accumulate,
     ekf_step,
     output_predict,
+    period_draws_on,
 )
 from .sensors import (
     compiled,
@@ -59,10 +60,13 @@ from .sensors import (
     C_R_HDG,
     C_R_POS,
     C_R_VEL,
+    C_S_SUM,
     C_SF_ALPHA,
     C_T_EST,
     C_T_IMU,
     C_VEL_SIG,
+    C_W_COND,
+    C_W_ON_S,
     EST_COMPLEMENTARY,
     EST_EKF,
     EST_TRUTH,
@@ -89,6 +93,7 @@ from .sensors import (
     S_IMU,
     S_MEAS,
     S_NEW,
+    S_NSUM,
     S_Q,
     S_V,
     S_W,
@@ -148,7 +153,14 @@ def build(cfg: C.SensingConfig, dt: float, seed: int, x0, g: float = 9.81) -> Se
     c[C_R_POS:C_R_POS + 3] = [max(sg, f["pos"]) ** 2 for sg in pos.sigma_m]
     c[C_R_VEL] = max(pos.velocity_sigma_m_s, f["vel"]) ** 2
     c[C_R_HDG] = max(hdg.sigma_rad, f["hdg"]) ** 2
-    c[C_SF_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * cfg.specific_force_cutoff_hz * T)
+    c[C_SF_ALPHA] = alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.specific_force_cutoff_hz * T)
+    # the period draws (sensors.period_draws): m = n - 1 other samples in a filter period
+    m = n_est // n_imu - 1
+    if m > 0:
+        d = [alpha * (1.0 - alpha) ** j for j in range(1, m + 1)]  # the low-pass's weights
+        c[C_S_SUM] = math.sqrt(m)
+        c[C_W_ON_S] = sum(d) / m  # Cov(W, S) / Var(S)
+        c[C_W_COND] = math.sqrt(max(sum(w * w for w in d) - sum(d) ** 2 / m, 0.0))
     w = 2.0 * math.pi * cfg.bandwidth_hz  # complementary: (s + w)^3 per axis
     c[C_CF_K1], c[C_CF_K2], c[C_CF_K3] = 3 * w, 3 * w * w, w ** 3 / g
     c[C_CF_KH] = w
@@ -219,6 +231,9 @@ def sense(s, k, x, xhat):
             for a in range(3):
                 est[E_XHAT + 10 + a] = st[S_IMU + a] - out[X_BG + a]
                 est[E_F + a] += al * (st[S_IMU + 3 + a] - out[X_BA + a] - est[E_F + a])
+            if k % s.icfg[I_N_EST] == 0 and period_draws_on(s):  # the period's other samples
+                for a in range(3):
+                    est[E_F + a] += st[S_NSUM + 6 + a]
     for c in range(13):
         xhat[c] = est[E_XHAT + c]
 

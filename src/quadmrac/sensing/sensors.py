@@ -12,6 +12,12 @@ step k on the true state x:
   reports over the last period, as rates:
   gyro = (w(t-T) + w(t)) / 2 + b_g + n_g, accel = R(q(t-T))^T ((v(t) - v(t-T)) / T - g) + b_a
   + n_a with g = (0, 0, -g), n ~ N(0, (density^2 / T)) per axis (sigma = density sqrt(rate)).
+  The period draws: when nothing reads the samples between estimator ticks (``icfg[I_OUT]``
+  = 0, a filter period of n > 1 samples, not the ``truth`` estimator), the white noise is
+  drawn only at a tick: the tick's sample its own, and the other n - 1 samples' as what the
+  estimator reads of it (:func:`period_draws`: their sum per axis, added to the period's sums
+  by ``ekf.accumulate``, and its share in the specific-force low-pass, added by ``sense``),
+  the same distribution of everything read at the ticks (docs/sensors.md, The models).
   Then, every ``icfg[I_N_WALK]`` samples (:data:`WALK_DT`), the biases walk:
   b += sigma_walk sqrt(n_walk T) N(0, 1) (held in between).
 - position source, every ``icfg[I_N_POS]`` steps: p + drift + N(0, sigma^2) (and v + noise
@@ -54,7 +60,11 @@ C_DT, C_G, C_T_IMU, C_GYR_SIG, C_ACC_SIG, C_GYR_BW, C_ACC_BW = range(7)
 C_POS_SIG, C_VEL_SIG, C_DRIFT, C_HDG_SIG = 7, 10, 11, 12
 C_Q_G, C_Q_A, C_Q_BG, C_Q_BA, C_R_POS, C_R_VEL, C_R_HDG = 13, 14, 15, 16, 17, 20, 21
 C_SF_ALPHA, C_CF_K1, C_CF_K2, C_CF_K3, C_CF_KH, C_T_EST = 22, 23, 24, 25, 26, 27
-N_CFG = 28
+# the period draws (period_draws): for a filter period of n IMU samples, sqrt(m) (m = n - 1, the
+# samples besides the tick's; 0: no period draws), and the specific-force low-pass's share of
+# those samples' noise: its coefficient on their sum (C_W_ON_S) and its std given the sum
+C_S_SUM, C_W_ON_S, C_W_COND = 28, 29, 30
+N_CFG = 31
 # icfg (int64)
 I_ON, I_EST, I_N_IMU, I_N_POS, I_D_POS, I_VEL, I_N_HDG, I_D_HDG, I_SEED, I_N_EST = range(10)
 I_N_WALK = 10  # IMU samples per bias-walk step
@@ -65,7 +75,11 @@ EST_TRUTH, EST_EKF, EST_COMPLEMENTARY = 0, 1, 2
 # state (float): true biases, the truth at the last IMU tick, the last IMU sample, a flag
 # (a new IMU sample at this step), the position drift, the last delivered measurement
 S_BG, S_BA, S_V, S_Q, S_W, S_IMU, S_NEW, S_DRIFT, S_MEAS = 0, 3, 6, 9, 13, 16, 22, 23, 26
-N_SSTATE = 33  # S_MEAS: p (3), v (3), yaw; NaN until delivered
+# S_MEAS: p (3), v (3), yaw; NaN until delivered. S_NSUM: at a filter tick with the period
+# draws, the white noise of the period's other samples: their sum (gyro 3, accel 3) and the
+# specific-force low-pass's weighted sum of the accel's (3)
+S_NSUM = 33
+N_SSTATE = 42
 # rng streams
 R_IMU, R_WALK, R_POS, R_HDG, R_DRIFT = range(5)
 N_STREAMS = 5
@@ -151,6 +165,25 @@ def _push(pend, deliver, measured, kind):
 
 
 @compiled
+def period_draws(cfg, st, rng, sg, sa):
+    """The white noise of a filter period's samples other than the tick's own, drawn at the
+    tick as what the estimator reads of it (the period draws, module docstring): per axis the
+    sum of the m = n - 1 samples' gyro and accel noise, N(0, m sigma^2), and the accel's share in
+    the specific-force low-pass, W = sum_j alpha (1 - alpha)^j n_j (j = 1..m samples before the
+    tick), drawn given its sum (jointly Gaussian: W = c S + d z), into ``st[S_NSUM:]``."""
+    ss, ws, wc = cfg[C_S_SUM], cfg[C_W_ON_S], cfg[C_W_COND]
+    for a in range(3):
+        n1, n2 = normal2(rng, R_IMU)
+        st[S_NSUM + a] = sg * ss * n1
+        st[S_NSUM + 3 + a] = sa * ss * n2
+    n1, n2 = normal2(rng, R_IMU)
+    n3, _ = normal2(rng, R_IMU)
+    st[S_NSUM + 6] = ws * st[S_NSUM + 3] + sa * wc * n1
+    st[S_NSUM + 7] = ws * st[S_NSUM + 4] + sa * wc * n2
+    st[S_NSUM + 8] = ws * st[S_NSUM + 5] + sa * wc * n3
+
+
+@compiled
 def sensors_step(s, k, x):
     """The sensors at plant step k on the true state x (module docstring): the IMU sample
     (``state[S_IMU:S_IMU+6]``, ``state[S_NEW]`` = 1 when one was taken at this step) and the
@@ -178,10 +211,16 @@ def sensors_step(s, k, x):
             st[S_IMU + 4] = fy + st[S_BA + 1]
             st[S_IMU + 5] = fz + st[S_BA + 2]
             if sg > 0.0 or sa > 0.0:  # six normals: three pairs
-                for a in range(3):
-                    n1, n2 = normal2(rng, R_IMU)
-                    st[S_IMU + a] += sg * n1
-                    st[S_IMU + 3 + a] += sa * n2
+                per_sample = (ic[I_OUT] != 0 or ic[I_EST] == EST_TRUTH
+                              or cfg[C_S_SUM] == 0.0)
+                tick = k % ic[I_N_EST] == 0
+                if per_sample or tick:
+                    for a in range(3):
+                        n1, n2 = normal2(rng, R_IMU)
+                        st[S_IMU + a] += sg * n1
+                        st[S_IMU + 3 + a] += sa * n2
+                if not per_sample and tick:
+                    period_draws(cfg, st, rng, sg, sa)
             bg, ba = cfg[C_GYR_BW], cfg[C_ACC_BW]
             if (bg > 0.0 or ba > 0.0) and (k // ic[I_N_IMU]) % ic[I_N_WALK] == 0:
                 for a in range(3):
