@@ -13,14 +13,23 @@ adds time. ``--cpu``: the loop's CPU time instead (``time.thread_time`` in place
 clock ``simulate`` reads for ``wall_s``: one flight flies in the calling thread), the figure to
 read when the shared machine is loaded (a process waiting for a core adds no CPU time).
 
+``--src DIR,DIR2,...`` (A/B of source trees, e.g. ``/path/to/main/src,/path/to/branch/src``):
+``--rounds`` rounds, each running this benchmark once per tree in a fresh process with that
+tree first on ``PYTHONPATH`` (trees alternating, so that the load of the shared machine hits
+both alike); printed per round and as the medians of the rounds' ratios per tree.
+
 Run: python benchmarks/sensing_speed.py [--runs 7] [--seconds 20] [--stacks lqr,indi] [--cpu]
-[--json]
+[--json] [--src DIR,DIR2 --rounds 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
+import sys
 import time
 import types
 from pathlib import Path
@@ -81,6 +90,33 @@ def _text(r: dict) -> None:
           f"{'met' if ok else 'NOT met'}")
 
 
+def compare(trees: list[str], rounds: int, args) -> dict:
+    """The benchmark once per tree per round, each in its own process, trees alternating."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--json", "--runs", str(args.runs),
+           "--seconds", str(args.seconds), "--stacks", args.stacks] + (["--cpu"] if args.cpu
+                                                                        else [])
+    out = {t: [] for t in trees}
+    for r in range(rounds):
+        for t in trees:
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+                [t] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+            res = json.loads(subprocess.run(cmd, env=env, check=True, capture_output=True,
+                                            text=True).stdout)
+            out[t].append(res)
+            print(f"round {r + 1}, {t}: load {res['machine'].get('loadavg_1m', '?')}, "
+                  + ", ".join(f"{x['stack']} {x['case']} {x['ratio_to_ideal']:.2f}"
+                              for x in res["rows"] if x["case"] != "ideal"), flush=True)
+    print("medians of the rounds (speed / ideal):")
+    for t in trees:
+        rows = [x for x in out[t][0]["rows"] if x["case"] != "ideal"]
+        meds = [statistics.median(next(y["ratio_to_ideal"] for y in res["rows"]
+                                       if (y["stack"], y["case"]) == (x["stack"], x["case"]))
+                                  for res in out[t]) for x in rows]
+        print(f"  {t}: " + ", ".join(f"{x['stack']} {x['case']} {m:.2f}"
+                                     for x, m in zip(rows, meds)))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=7)
@@ -88,7 +124,12 @@ def main() -> None:
     ap.add_argument("--stacks", default="lqr,indi")
     ap.add_argument("--cpu", action="store_true", help="the loop's CPU time, not wall time")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--src", help="comma-separated source trees to compare (A/B, alternating)")
+    ap.add_argument("--rounds", type=int, default=3, help="with --src: rounds per tree")
     args = ap.parse_args()
+    if args.src:
+        compare([t for t in args.src.split(",") if t], args.rounds, args)
+        return
     if args.cpu:  # simulate's wall_s then reads the thread's CPU clock
         _simulate.time = types.SimpleNamespace(perf_counter=time.thread_time)
     stacks = [s for s in args.stacks.split(",") if s]
