@@ -35,8 +35,19 @@ def _cost(obs, a, hover):
 
 def test_inner_lqr_with_mocap_flies_as_simulate(tmp_path):
     """An inner tuned lqr with the mocap preset (EKF): the gym episode, its sensors seeded
-    with the scenario's seed, is simulate()'s flight to 1e-12 at every log row (2 s)."""
-    sc = _scenario(tmp_path)
+    with the scenario's seed, is simulate()'s flight to 1e-12 at every log row (2 s). On an
+    IMU without white noise: simulate() reads the estimate only at filter ticks and draws the
+    IMU's white noise per filter period (docs/sensors.md, the period draws), the gym, whose
+    observation is read between ticks, per sample (other draws of the same noise: with it,
+    the two flights stay within 5 mm of each other)."""
+    quiet = "[sensors.imu]\ngyro_noise_density = 0.0\naccel_noise_density = 0.0\n"
+    noisy = _scenario(tmp_path)
+    env = QuadmracTrackEnv(noisy, inner="lqr", profile="tuned", init_noise=0.0)
+    env.reset(seed=0, options={"sensor_seed": noisy.seed})
+    states = [env.state] + [env.step(np.zeros(3))[4]["state"] for _ in range(200)][1::2]
+    log = simulate(noisy, "lqr", profile="tuned")
+    assert 0.0 < np.abs(np.array(states)[:, :3] - log.state[:, :3]).max() < 5e-3
+    sc = _scenario(tmp_path, extra=quiet)
     assert sc.sensing is not None and sc.sensing.estimator == "ekf"
     env = QuadmracTrackEnv(sc, inner="lqr", profile="tuned", init_noise=0.0)
     assert env.fleet.sens.icfg[0, I_ON] == 1
