@@ -15,9 +15,11 @@ P = QuadrotorParams()
 H = 0.01  # the tuned position law's tick at 100 Hz
 CFG = tuned.level_cfg(P, H, "position")  # shipped: starts at the vehicle's state
 CFG_PATH = CFG.copy()
-CFG_PATH[C_PF + 8] = 0.0  # starts at the path's first sample
+CFG_PATH[C_PF + prefilter.START] = 0.0  # starts at the path's first sample
 V_MAX, A_MAX, K = tuned.PREFILTER_V_MAX, tuned.PREFILTER_A_MAX, tuned.PREFILTER_GAIN
 WN = 2.0 * K
+ENTRY = tuned.prefilter_entry(P)  # the entry's factor on both limits
+LEAD = np.asarray(tuned.lead())  # [s] per axis: the acceleration taken that far ahead
 
 
 def _run(refs, start=None, cfg=CFG_PATH, x=None):
@@ -46,7 +48,10 @@ def test_shipped_limits_keep_a_step_from_overshooting():
     # the linear region's peak deceleration from the velocity limit is wn v_max / e
     assert K <= np.e * A_MAX / (2.0 * V_MAX)
     assert CFG[C_PF:C_PF + 4].tolist() == [V_MAX, A_MAX, K, 4.0 * K]
-    assert CFG[C_PF + 8] == (1.0 if tuned.PREFILTER_FROM_VEHICLE else 0.0)
+    assert CFG[C_PF + prefilter.START] == (1.0 if tuned.PREFILTER_FROM_VEHICLE else 0.0)
+    # the entry scales both limits: the same ratio, so the entry does not overshoot either
+    assert CFG[C_PF + prefilter.ENTRY] == ENTRY > 1.0
+    assert CFG[C_PF + prefilter.LEAD:C_PF + prefilter.LEAD + 3].tolist() == LEAD.tolist()
     assert not prefilter.on(mrac.level_cfg(P, H, "position"))  # the paper's laws: none
 
 
@@ -62,7 +67,10 @@ def test_a_smooth_path_passes_unchanged():
     bound = H * H / (6.0 * WN * WN)
     assert 0.9 * bound < np.max(np.abs(f[:, REF_P:REF_P + 3] - s.pos)) <= bound
     assert np.max(np.abs(f[:, REF_V:REF_V + 3] - s.vel)) < 2 * WN * bound
-    assert np.max(np.abs(f[:, REF_A:REF_A + 3] - s.acc)) < 2 * WN * WN * bound
+    # the acceleration is the path's taken LEAD ahead (x, y: the attitude lag; z: none)
+    lead_acc = s.acc + LEAD * s.jerk
+    assert np.max(np.abs(f[:, REF_A:REF_A + 3] - lead_acc)) < 2 * WN * WN * bound
+    assert np.max(np.abs(f[:, REF_A] - s.acc[:, 0])) > 0.9 * LEAD[0]  # |j_x| = 1 m/s^3
     np.testing.assert_array_equal(f[:, 12:], refs[:, 12:])  # yaw passes as it is
 
 
@@ -117,21 +125,72 @@ def test_a_filter_started_off_the_path_starts_where_the_path_is():
     np.testing.assert_array_equal(f[:, REF_V:REF_A + 3], 0.0)
 
 
-def test_the_shipped_filter_enters_a_moving_path_from_the_vehicle_at_rest():
-    """The helix start (issue 18): the vehicle at rest at p(0) under a path at 1.41 m/s. The
-    first sample is the vehicle's state; the filter joins the path within its limits
-    (relative acceleration <= a_max) and ends on it."""
-    assert tuned.PREFILTER_FROM_VEHICLE and CFG[C_PF + 8] == 1.0
+def _helix_start(extra_jump_at=None):
     t = np.arange(0.0, 8.0, H)
     s = Helical().sample(t)
-    refs = _rows(s.pos, s.vel, s.acc)
+    pos = s.pos.copy()
+    if extra_jump_at is not None:
+        pos[t >= extra_jump_at, 0] += 1.0
+    refs = _rows(pos, s.vel, s.acc)
     refs[:, REF_J:REF_J + 3] = s.jerk
     x = np.zeros(13)
     x[:3], x[6] = s.pos[0], 1.0
-    f = _run(refs, cfg=CFG, x=x)
+    pst = prefilter.state_block()
+    wk = np.zeros(prefilter.N_PF_WORK)
+    f, phase = [], []
+    for r in refs:
+        f.append(prefilter.step(CFG, pst, x, r, H, wk).copy())
+        phase.append(pst[6])
+    f = np.array(f)
+    rel = f[:, REF_A:REF_A + 3] - s.acc - LEAD * s.jerk  # the offset's acceleration
+    return t, s, pos, f, rel, np.array(phase)
+
+
+def test_the_shipped_filter_enters_a_moving_path_from_the_vehicle_at_rest():
+    """The helix start (issue 18): the vehicle at rest at p(0) under a path at 1.41 m/s. The
+    first sample is the vehicle's state; the filter joins the path with its limits times the
+    entry factor (relative acceleration <= ENTRY a_max: 0.3 of the vehicle's horizontal
+    acceleration at the tilt limit), its offset just over v0^2 / (2 ENTRY a_max), and ends
+    on it."""
+    assert tuned.PREFILTER_FROM_VEHICLE and CFG[C_PF + prefilter.START] == 1.0
+    t, s, pos, f, rel, phase = _helix_start()
     np.testing.assert_array_equal(f[0, REF_P:REF_P + 3], s.pos[0])
     np.testing.assert_array_equal(f[0, REF_V:REF_V + 3], 0.0)
-    rel = f[:, REF_A:REF_A + 3] - s.acc
-    assert np.max(np.linalg.norm(rel, axis=1)) <= A_MAX * (1 + 1e-9)
+    a_rel = np.linalg.norm(rel, axis=1)
+    assert np.max(a_rel) <= ENTRY * A_MAX * (1 + 1e-9)
+    assert np.min(a_rel[:20]) > 0.999 * ENTRY * A_MAX  # the entry's limit, not the jumps'
+    v0 = np.linalg.norm(s.vel[0])
+    gap = np.max(np.linalg.norm(f[:, REF_P:REF_P + 3] - s.pos, axis=1))
+    # the offset's speed v0 stopped at ENTRY a_max: at least v0^2 / (2 ENTRY a_max) = 19.6 cm
+    # (the linear region alone would give v0 / (e wn) = 13 cm; the unscaled limits 50 cm)
+    assert v0 ** 2 / (2 * ENTRY * A_MAX) < gap < 1.02 * v0 ** 2 / (2 * ENTRY * A_MAX)
     assert np.max(np.linalg.norm(f[:, REF_P:REF_P + 3] - s.pos, axis=1)[-100:]) < 1e-4
-    assert np.max(np.linalg.norm(rel, axis=1)[:10]) > 0.99 * A_MAX  # it was a jump
+    # the entry ends (phase 2 -> 1) once, inside the unscaled limits' linear region
+    end = np.argmax(phase == 1.0)
+    assert phase[0] == 2.0 and np.all(phase[end:] == 1.0) and 0 < end < 100
+    assert a_rel[end] <= A_MAX and np.max(a_rel[end:]) <= A_MAX * (1 + 1e-9)
+
+
+def test_after_the_entry_a_jump_gets_the_unscaled_limits():
+    t, s, pos, f, rel, phase = _helix_start(extra_jump_at=4.0)
+    k0 = np.argmax(t >= 4.0)
+    assert phase[k0 - 1] == 1.0
+    a_rel = np.linalg.norm(rel, axis=1)
+    assert a_rel[k0] == pytest.approx(A_MAX, rel=1e-9)
+    assert np.max(a_rel[k0:]) <= A_MAX * (1 + 1e-9)
+    v_rel = np.linalg.norm(f[:, REF_V:REF_V + 3] - s.vel, axis=1)
+    assert np.max(v_rel[k0:]) <= V_MAX * (1 + 1e-6)
+
+
+def test_started_at_the_path_there_is_no_entry():
+    pst = prefilter.state_block()
+    prefilter.step(CFG_PATH, pst, np.zeros(13), _rows(np.ones((1, 3)))[0], H,
+                   np.zeros(prefilter.N_PF_WORK))
+    assert pst[6] == 1.0
+
+
+def test_bad_entry_or_lead_is_refused():
+    with pytest.raises(ValueError, match="entry must be >= 1"):
+        prefilter.cfg_block(H, 1.0, 2.0, 2.0, True, 0.5)
+    with pytest.raises(ValueError, match="lead must be three times >= 0"):
+        prefilter.cfg_block(H, 1.0, 2.0, 2.0, True, 2.0, (0.1, -0.1, 0.0))

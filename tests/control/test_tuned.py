@@ -93,11 +93,64 @@ def test_attitude_lag_lead_cancels_a_first_order_force_lag():
     from quadmrac.control import mrac
     from quadmrac.control.levels import C_SHAPE
 
+    from quadmrac.control import prefilter
+    from quadmrac.control.levels import C_PF
+
     h = 0.01
     c_a = 1.0 / tuned.POSITION_MODEL.wn ** 2
-    assert tuned.level_cfg(P, h, "position")[C_SHAPE + 2] == pytest.approx((0.5 * h + tau) * c_a)
+    cfg = tuned.level_cfg(P, h, "position")
+    # the lead is the prefilter's (a_d + tau j_d in its sample: r gains tau c_a j_d), on x and
+    # y only (z's force is the collective's: no attitude loop in its way)
+    assert cfg[C_SHAPE + 2] == pytest.approx(0.5 * h * c_a)
+    lead = cfg[C_PF + prefilter.LEAD:C_PF + prefilter.LEAD + 3]
+    assert lead.tolist() == [tau, tau, 0.0] and prefilter.on(cfg)
     pre = mrac.POSITION_TUNED_PRE.build(P, h, np.r_[np.zeros(6), 1.0, np.zeros(6)])
     assert pre.cfg[C_SHAPE + 2] == pytest.approx(0.5 * h * c_a)
+    assert not prefilter.on(pre.cfg)  # no prefilter, so no lead
+
+
+def test_the_entry_asks_for_a_fraction_of_the_vehicles_horizontal_acceleration():
+    # Table 1 at the 60 deg cap: g tan 60 = 17.0 m/s^2, the entry 0.3 of it = 2.55 a_max
+    assert tuned.lateral_acceleration(P) == pytest.approx(P.g * np.sqrt(3.0))
+    assert tuned.prefilter_entry(P) == pytest.approx(
+        tuned.PREFILTER_ENTRY_FRACTION * P.g * np.sqrt(3.0) / tuned.PREFILTER_A_MAX)
+    # below the cap the tilt limit is where the budget holds the weight: sqrt((F/m)^2 - g^2)
+    heavy = P.with_(m=1.0)
+    f = tuned.thrust_budget(heavy) / heavy.m
+    assert tuned.lateral_acceleration(heavy) == pytest.approx(np.sqrt(f * f - P.g ** 2))
+    assert tuned.prefilter_entry(heavy) == 1.0  # 0.3 x 3.6 m/s^2 < a_max: the jumps' limits
+
+
+def _horizontal_errors(log, t0=10.0):
+    """Along-track (e . v_hat; > 0: ahead of the path) and all horizontal errors [m] of a
+    helix flight for t >= t0."""
+    s = log.t >= t0
+    e = (log.state[:, :2] - log.pos_des[:, :2])[s]
+    v = np.gradient(log.pos_des[:, :2], log.t, axis=0)[s]
+    along = np.sum(e * v, axis=1) / np.linalg.norm(v, axis=1)
+    return along, np.sqrt(np.mean(np.sum(e * e, axis=1)))
+
+
+def test_the_lead_removes_the_attitude_lags_push_in_the_compiled_loop(monkeypatch):
+    """Closed loop (issue 18 review): the nominal helix (1 rad/s, r = 1 m), tuned profile. A
+    force that arrives tau late is m a(t - tau) ~ m a - m tau j: on a circle -m tau j =
+    m tau w^2 v, a push along the velocity, which the 6 rad/s loop turns into the vehicle
+    running ahead of the path by tau w^2 |v| / wn^2 = tau R w^3 / wn^2 = 1.25 mm. lqr (no
+    adaptation to blur it): the lead takes that along-track offset off to 15 % and more than
+    half of the horizontal error. mrac: the lead takes a third of its horizontal error off."""
+    sc = load_scenario("helical")
+    tau, wn = tuned.ATTITUDE_LAG_S, tuned.POSITION_MODEL.wn
+    out = {}
+    for name in ("lqr", "mrac"):
+        for lead in (True, False):
+            monkeypatch.setattr(tuned, "ATTITUDE_LAG_S", tau if lead else 0.0)
+            out[name, lead] = _horizontal_errors(simulate(sc, name, profile="tuned"))
+    push = tau / wn ** 2  # R w^3 = 1 m/s^3
+    shift = np.mean(out["lqr", False][0]) - np.mean(out["lqr", True][0])
+    print({k: (1e3 * np.mean(v[0]), 1e3 * v[1]) for k, v in out.items()})
+    assert shift == pytest.approx(push, rel=0.15)
+    assert out["lqr", True][1] < 0.5 * out["lqr", False][1]
+    assert out["mrac", True][1] < 0.85 * out["mrac", False][1]
 
 
 @pytest.mark.parametrize("name", ["lqr", "mrac"])

@@ -123,8 +123,8 @@ N_AX_STATE = 3 * N_STATE
 C_SHAPE = N_AX_CFG + N_PARAMS
 C_TAN_TILT = C_SHAPE + 3
 C_FMAX = C_TAN_TILT + 1
-C_PF = C_FMAX + 1  # [v_max, a_max, k, k_v, Phi (4), start flag] (v_max 0: no prefilter)
-N_PF_CFG = 9
+C_PF = C_FMAX + 1  # [v_max, a_max, k, k_v, Phi (4), start flag, entry, lead (3)] (v_max 0: none)
+N_PF_CFG = 13
 N_POS_CFG = C_PF + N_PF_CFG
 # the tuned MRAC laws' pseudo-control hedging (control/hedging.py): the position law's cfg ends
 # with [flag, k_h x 3] at C_HEDGE, the attitude law's at C_ATT_HEDGE (after the nominal

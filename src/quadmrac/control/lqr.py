@@ -35,7 +35,8 @@ def position_tick(law, x, ref, out):
     """u = ff (m a_d + Cd v_d) + k1 (p_d - p) + k2 (v_d - v) per axis, then the conversion
     block with the cfg's tilt limit; the reference model runs on the (shaped, for the tuned
     cfg) command for the log. The tuned cfg acts on the prefiltered reference
-    (control/prefilter.py). The paper's cfg: ff = 0, no shaping, 35 deg, no prefilter."""
+    (control/prefilter.py), whose a_d carries the attitude-lag lead (tuned.lead). The
+    paper's cfg: ff = 0, no shaping, 35 deg, no prefilter."""
     cfg, st, uv = law.cfg, law.state, law.work
     p = cfg[mrac.N_AX_CFG:mrac.C_SHAPE]
     s = mrac.C_SHAPE

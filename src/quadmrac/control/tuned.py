@@ -29,17 +29,27 @@ derivations (docs/paper-map.md, "The tuned profile"):
    path passes unchanged and the tracking error is never limited. 2 m/s^2 by measurement:
    3 m/s^2 still saturates the tuned RNN-STR attitude on a 0.5 m step (docs/paper-map.md).
    It starts at the vehicle's state (``PREFILTER_FROM_VEHICLE``): the helix starts at rest
-   under a path already moving at 1.41 m/s, and entered from rest it asks for at most
-   ``PREFILTER_A_MAX`` instead of the whole thrust budget at a 57 deg tilt.
+   under a path already moving at 1.41 m/s, and entered from rest it asks for a bounded
+   acceleration instead of the whole thrust budget at a 57 deg tilt. That entry is not a jump
+   of the path, and following it slowly costs position error for as long as the path moves
+   away (v0^2 / (2 a) at most), where a step only takes longer: it gets both limits times
+   :func:`prefilter_entry`, up to ``PREFILTER_ENTRY_FRACTION`` of the vehicle's horizontal
+   acceleration at its tilt limit (:func:`lateral_acceleration`), until its offset is inside
+   the unscaled limits' linear region (control/prefilter.py, "Entry").
 7. **Attitude-lag lead** (issue 18): the force the position law asks for arrives through the
    attitude loop, which follows q_d about ``ATTITUDE_LAG_S`` = 2 zeta_a / wn_a = 45 ms late
-   (the 40 rad/s model's low-frequency lag); the feed-forward m a_d is taken that far ahead,
-   m (a_d + tau j_d), i.e. r gains tau j_d / wn_p^2 (:func:`level_cfg`). The reference
-   model's output then leads the path by tau j_d / wn_p^2 (1.2 mm on the helix) and the
-   vehicle, a lag behind it, flies on the path (so the logged model-following error,
-   ``rmse_model_following_m``, carries that lead). The laws whose force comes from r (mrac,
-   nnmrac-offline / online, nnmrac-lyap) get the lead; lqr's feed-forward is m a_d + Cd v_d
-   of the path, not r: its control has no lead, only its logged reference model does.
+   (the 40 rad/s model's low-frequency lag, the same for every vehicle: the attitude gains
+   are matched to its inertia; measured 42-48 ms on RotorPy's Hummingbird as on Table 1's
+   vehicle); the feed-forward m a_d is taken that far ahead, m (a_d + tau j_d): the
+   prefilter's sample carries a_d + tau j_d (:func:`lead`, control/prefilter.py), so r
+   gains tau j_d / wn_p^2. The vertical force is the collective's, which goes through no
+   attitude loop: z has no lead (``THRUST_LAG_S`` = 0; with 45 ms on z too, RotorPy's
+   min-snap, which climbs and sinks, lost 0.3 cm). The reference model's output then leads
+   the path by tau j_d / wn_p^2 (1.2 mm on the helix) and the vehicle, a lag behind it,
+   flies on the path (so the logged model-following error, ``rmse_model_following_m``,
+   carries that lead). Every tuned position law that reads the prefilter's sample gets it:
+   mrac, nnmrac-offline / online, nnmrac-lyap through r, lqr through its feed-forward
+   m a_d + Cd v_d (helical 0.141 -> 0.054 cm, main 0.123 -> 0.032 cm; docs/rotorpy.md).
 """
 
 from __future__ import annotations
@@ -64,8 +74,14 @@ PREFILTER_V_MAX = 1.0
 PREFILTER_A_MAX = 2.0
 PREFILTER_GAIN = 2.0
 PREFILTER_FROM_VEHICLE = True  # start at the vehicle's state (True) or at the path's
-# the attitude loop's low-frequency lag [s]: 2 zeta / wn of its reference model (item 7)
+# the entry from the vehicle's state asks for up to this fraction of the vehicle's horizontal
+# acceleration (lateral_acceleration) relative to the path (item 6): 5.1 m/s^2 on Table 1
+# (0.5 measured too much for the RNN-STR stacks on payload-30 helical, 0.4 not)
+PREFILTER_ENTRY_FRACTION = 0.3
+# the attitude loop's low-frequency lag [s]: 2 zeta / wn of its reference model (item 7);
+# the collective's (z) goes through no attitude loop: no lead
 ATTITUDE_LAG_S = 2.0 * ATTITUDE_MODEL.zeta / ATTITUDE_MODEL.wn
+THRUST_LAG_S = 0.0
 
 # adaptation rates and projection bounds (units of levels.MracGains)
 POSITION_GAINS = levels.MracGains(20.0, (20.0, 200.0), (-1.0, 20.0), (3.0, 3.0))
@@ -96,6 +112,25 @@ def thrust_budget(params) -> float:
     conversion.convert_thrust_first): THRUST_FRACTION of the rotors' maximum, the same margin
     the tilt limit keeps for the moments."""
     return THRUST_FRACTION * float(params.max_control[0])
+
+
+def lateral_acceleration(params) -> float:
+    """The largest horizontal acceleration [m/s^2] with the weight held: g tan(max tilt)
+    (below the MAX_TILT_DEG cap the tilt limit is where the thrust budget just holds the
+    weight, and this is sqrt((budget / m)^2 - g^2)); 17.0 m/s^2 for Table 1 and the
+    Hummingbird (both at the 60 deg cap)."""
+    return params.g * math.tan(max_tilt_rad(params))
+
+
+def prefilter_entry(params) -> float:
+    """The prefilter's entry factor: its limits scaled so that the entry asks for
+    PREFILTER_ENTRY_FRACTION of :func:`lateral_acceleration` (at least the unscaled ones)."""
+    return max(1.0, PREFILTER_ENTRY_FRACTION * lateral_acceleration(params) / PREFILTER_A_MAX)
+
+
+def lead() -> tuple[float, float, float]:
+    """The feed-forward's lead [s] per axis (x, y: the attitude loop's lag; z: the thrust's)."""
+    return ATTITUDE_LAG_S, ATTITUDE_LAG_S, THRUST_LAG_S
 
 
 def attitude_gains(params, axis: int) -> levels.MracGains:
@@ -137,8 +172,9 @@ def level_cfg(params, h: float, level: str) -> np.ndarray:
     attitude-lag lead), the tilt limit and thrust first, then the reference prefilter's block (levels.C_PF)."""
     base = [_level(params, float(h), level), params.to_array()]
     if level == "position":
-        base.append([*shaping(float(h), ATTITUDE_LAG_S), math.tan(max_tilt_rad(params)),
+        base.append([*shaping(float(h)), math.tan(max_tilt_rad(params)),
                      thrust_budget(params)])
         base.append(prefilter.cfg_block(float(h), PREFILTER_V_MAX, PREFILTER_A_MAX,
-                                        PREFILTER_GAIN, PREFILTER_FROM_VEHICLE))
+                                        PREFILTER_GAIN, PREFILTER_FROM_VEHICLE,
+                                        prefilter_entry(params), lead()))
     return np.concatenate(base)
