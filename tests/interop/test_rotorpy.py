@@ -59,6 +59,7 @@ def test_round_trip_of_test_se3s_dict(params):
         assert getattr(back, f) == pytest.approx(getattr(params, f), rel=1e-15), f
     assert back.w_max == pytest.approx(params.w_max, rel=1e-13)
     assert back.g == 9.81 and not back.drag and not back.ground_effect and back.Jp == 0.0
+    assert (back.Cdx, back.Cdy, back.Cdz) == (0.0, 0.0, 0.0)  # that dict has no rotor drag
     assert back.model == "rigid_body"
     assert rotor_layout(qp)[1].tolist() == [0, 1, 2, 3]  # that dict is in our order already
 
@@ -70,7 +71,11 @@ def test_hummingbird_mapped():
     assert p.l == pytest.approx(arm, rel=1e-15) and p.l == pytest.approx(0.120208, abs=1e-6)
     assert (p.b, p.d, p.R) == (5.57e-6, 1.36e-7, 0.10)
     assert p.w_max == pytest.approx(1500.0, rel=1e-14)
-    assert (p.Cdx, p.Cdy, p.Cdz, p.Cap) == (0.0, 0.0, 0.0, 0.0)
+    # rotor drag at the hover speed sqrt(m g / (4 k_eta)) = 469.2 rad/s: 4 W k_d, 4 W k_z
+    w_h = np.sqrt(0.5 * 9.81 / (4 * 5.57e-6))
+    assert (p.Cdx, p.Cdy, p.Cdz) == pytest.approx((4 * w_h * 1.19e-4, 4 * w_h * 1.19e-4,
+                                                   4 * w_h * 2.32e-4), rel=1e-14)
+    assert p.Cdx == pytest.approx(0.2233, abs=1e-4) and p.drag and p.Cap == 0.0
     # RotorPy's r1 (+x, +y) is our rotor 4, r2 (+x, -y) our 3, r3 (-x, -y) our 2, r4 our 1
     assert rotor_layout(HUMMINGBIRD)[1].tolist() == [3, 2, 1, 0]
     assert params_from_rotorpy(HUMMINGBIRD, m=0.6).m == 0.6
@@ -100,6 +105,24 @@ def test_mapped_layout_makes_rotorpys_wrench(qp, order):
                       / np.max(qp["k_eta"] * w_rp ** 2))
         assert np.allclose(f[:2], 0.0, atol=1e-15)
     assert worst_u < 1e-12 and worst_f < 1e-12
+
+
+@pytest.mark.parametrize("qp", [HUMMINGBIRD, PX4_QUAD], ids=["hummingbird", "px4-sih"])
+def test_mapped_drag_is_rotorpys_rotor_drag_at_hover(qp):
+    """The laws' linear drag Cd (params_from_rotorpy) is RotorPy's rotor drag (H force) of
+    Multirotor.compute_body_wrench at the hover rotor speeds, for any body airspeed (with
+    the parasitic drag and translational lift, which it does not model, set to 0)."""
+    qp = {**qp, "c_Dx": 0.0, "c_Dy": 0.0, "c_Dz": 0.0, "k_h": 0.0}
+    p = params_from_rotorpy(qp)
+    w_h = np.sqrt(qp["mass"] * 9.81 / (4 * qp["k_eta"]))
+    vehicle = Multirotor(qp, aero=True)
+    hover = vehicle.compute_body_wrench(np.zeros(3), np.full(4, w_h), np.zeros(3))[0]
+    assert hover[2] == pytest.approx(qp["mass"] * 9.81, rel=1e-12)
+    rng = np.random.default_rng(3)
+    for v in rng.normal(0.0, 2.0, (20, 3)):
+        f = vehicle.compute_body_wrench(np.zeros(3), np.full(4, w_h), v)[0] - hover
+        np.testing.assert_allclose(f, -np.array([p.Cdx, p.Cdy, p.Cdz]) * v, rtol=1e-12,
+                                   atol=1e-15)
 
 
 def _changed(**changes):
@@ -276,12 +299,12 @@ def _fly(stack, traj_name):
 # start at rest on a moving reference is a transient), whole flight on min-snap (starts at
 # rest); measured (docs/rotorpy.md) in the comments
 FLIGHTS = [
-    # 1.08 cm, max 79.1 cm (t < 3 s): the prefilter enters the 2.2 m/s circle from rest at
-    # <= 1 m/s and 2 m/s^2 relative to it (15.4 cm when it started on the path: docs/rotorpy.md)
-    ("mrac", "circle", 0.017, 0.90),
+    # 0.41 cm, max 31.5 cm (t < 3 s: the prefilter enters the 2.2 m/s circle from rest at
+    # <= 5.1 m/s^2 relative to it; 79.1 cm at 2 m/s^2, 15.4 cm from the path: docs/rotorpy.md)
+    ("mrac", "circle", 0.008, 0.36),
     ("se3", "circle", 0.065, 0.33),  # 4.31 cm, max 22.1 cm
-    # 1.27 cm, max 2.45 cm (0.71 / 1.39 cm without the attitude-lag lead: docs/rotorpy.md)
-    ("mrac", "minsnap", 0.015, 0.03),
+    # 0.52 cm, max 1.30 cm (1.27 / 2.45 cm with the lead on z too and no rotor drag in Cd)
+    ("mrac", "minsnap", 0.008, 0.018),
     ("se3", "minsnap", 0.045, 0.076),  # 3.03 cm, max 5.09 cm
 ]
 
@@ -310,7 +333,7 @@ def test_readme_example_runs():
     result = scope["result"]
     err = np.linalg.norm(result["state"]["x"] - result["flat"]["x"], axis=1)
     assert result["exit"].name == "TIMEOUT"
-    assert err[result["time"] >= 3.0].max() < 0.03  # 1.66 cm measured
+    assert err[result["time"] >= 3.0].max() < 0.012  # 0.62 cm measured
 
 
 @pytest.mark.parametrize("stack", ["mrac", "se3"])

@@ -46,6 +46,7 @@ def _fly(controller) -> dict:
     p, pd = r["state"]["x"], r["flat"]["x"]
     err = np.linalg.norm(p - pd, axis=1)
     return {"settled": float(np.sqrt(np.mean(err[r["time"] >= SETTLE] ** 2))),
+            "rmse": float(np.sqrt(np.mean(err ** 2))),
             "climb": float(np.max(p[:, 2] - pd[:, 2])), "max": float(err.max())}
 
 
@@ -67,19 +68,24 @@ def test_tuned_mrac_no_worse_than_se3control_on_the_flat_circle_from_rest():
     ours = _fly(QuadmracController("mrac", "tuned", HUMMINGBIRD))
     print(f"SE3Control {theirs}, tuned mrac {ours}")
     assert 0.04 < theirs["settled"] < 0.07  # 5.57 cm measured (the issue's 5.6 cm)
-    assert ours["climb"] < 0.1  # 2.9 cm measured (1.7 m before)
-    assert ours["settled"] < 0.015  # 0.70 cm measured (15 cm before issue 18)
-    # 39.8 cm measured, in the first 3 s (SE3Control 27.7 cm): the prefilter enters the
-    # moving circle from rest (15.2 cm when it started on the path: docs/rotorpy.md)
-    assert ours["max"] < 0.5
-    assert ours["settled"] < theirs["settled"]
+    assert ours["climb"] < 0.02  # 0.04 cm measured (1.7 m before issue 18)
+    assert ours["settled"] < 0.005  # 0.25 cm measured (15 cm before issue 18)
+    # 18.4 cm measured, in the first second (SE3Control 27.7 cm): the prefilter enters the
+    # moving circle from rest at <= 5.1 m/s^2 relative to it (39.8 cm at 2 m/s^2)
+    assert ours["max"] < 0.23
+    # no worse than SE3Control over the whole flight too: 3.60 against 8.76 cm RMSE
+    assert ours["rmse"] < 0.05
+    assert ours["settled"] < theirs["settled"] and ours["max"] < theirs["max"]
+    assert ours["rmse"] < theirs["rmse"]
 
 
 @pytest.mark.slow
 def test_the_climb_was_eq18_clipping_and_the_prioritising_allocation_alone_removes_it():
     before = _fly(QuadmracController(_pre_issue_18(False), "tuned", HUMMINGBIRD))
     print(f"before issue 18: {before}")
-    assert before["climb"] > 1.0 and before["settled"] > 0.10  # 1.715 m, 15.4 cm measured
+    # 2.285 m, 17.3 cm measured (1.715 m, 15.4 cm, the issue's, before the rotor drag was in
+    # the laws' Cd: docs/rotorpy.md)
+    assert before["climb"] > 1.0 and before["settled"] > 0.10
     alone = _fly(QuadmracController(_pre_issue_18(True), "tuned", HUMMINGBIRD))
     print(f"+ prioritising allocation: {alone}")
-    assert alone["climb"] < 0.1 and alone["settled"] < 0.015  # 2.6 cm, 0.62 cm measured
+    assert alone["climb"] < 0.06 and alone["settled"] < 0.008  # 2.7 cm, 0.37 cm measured

@@ -126,17 +126,34 @@ def rotor_layout(quad_params: Mapping) -> tuple[float, np.ndarray]:
     return arm, order
 
 
+def rotor_drag(quad_params: Mapping, m: float, k_eta: float) -> tuple[float, float]:
+    """The linear drag [N s/m] (horizontal, vertical) of RotorPy's rotor drag at hover.
+
+    RotorPy's rotor i makes H_i = -W_i diag(k_d, k_d, k_z) v_i (its airspeed in the body frame,
+    ``Multirotor.compute_body_wrench``): linear in the airspeed, with a coefficient
+    proportional to the rotor speed. At the hover speed W_h = sqrt(m g / (4 k_eta)) the four
+    rotors make the linear drag 4 W_h k_d per horizontal body axis and 4 W_h k_z along body z
+    (the world axes at small tilts), which the laws' Cd models (0 without k_d, k_z)."""
+    w_h = math.sqrt(m * ROTORPY_G / (4.0 * k_eta))
+    k_d = _number(quad_params, "k_d", ">= 0", default=0.0)
+    k_z = _number(quad_params, "k_z", ">= 0", default=0.0)
+    return 4.0 * w_h * k_d, 4.0 * w_h * k_z
+
+
 def params_from_rotorpy(quad_params: Mapping, **overrides) -> QuadrotorParams:
     """The :class:`QuadrotorParams` of a RotorPy ``quad_params`` dict (e.g.
     ``rotorpy.vehicles.hummingbird_params.quad_params``), for the laws' nominal model.
 
     mass -> m; Ixx, Iyy, Izz -> Jxx, Jyy, Jzz (Ixy, Ixz, Iyz must be 0); the X arm |x| = |y| of
     rotor_pos -> l; k_eta -> b; k_m -> d; rotor_speed_max -> rated_rpm (rotor_speed_min must
-    be 0, as this package's allocation); rotor_radius -> R; g = 9.81 (RotorPy's). RotorPy's
-    aerodynamics (quadratic body-frame drag c_D*, rotor drag k_d, k_z, translational lift
-    k_h, flapping k_flap), its motor lag tau_m and noise have no counterpart in the nominal
-    model: drag and ground effect are off, Cd = Ca = 0, Jp = 0, model "rigid_body" (RotorPy's
-    dynamics have w x J w). ``overrides`` change fields afterwards (``with_``). ValueError in
+    be 0, as this package's allocation); rotor_radius -> R; g = 9.81 (RotorPy's); the rotor
+    drag k_d, k_z -> the linear drag Cdx = Cdy = 4 W_h k_d, Cdz = 4 W_h k_z at the hover rotor
+    speed W_h (:func:`rotor_drag`; drag on when either is > 0). RotorPy's other aerodynamics
+    (quadratic body-frame drag c_D*, translational lift k_h, flapping k_flap), its motor lag
+    tau_m and noise have no counterpart in the nominal model: ground effect off, Ca = 0,
+    Jp = 0, model "rigid_body" (RotorPy's dynamics have w x J w). The laws then assume the
+    rotor drag of a ``Multirotor`` with ``aero=True`` (its default); with ``aero=False`` pass
+    ``Cdx=0, Cdy=0, Cdz=0`` as overrides. ``overrides`` change fields afterwards (``with_``). ValueError in
     one line naming the key for what cannot be mapped (docs/rotorpy.md)."""
     if not isinstance(quad_params, Mapping):
         raise ValueError(f"quad_params must be a dict (RotorPy's vehicle parameters), got "
@@ -155,10 +172,11 @@ def params_from_rotorpy(quad_params: Mapping, **overrides) -> QuadrotorParams:
         _fail("rotor_speed_min", f"must be 0 (quadmrac's allocation limits rotor speeds to "
               f"[0, W_max]), got {quad_params['rotor_speed_min']!r}")
     w_max = _number(quad_params, "rotor_speed_max")
+    cd_xy, cd_z = rotor_drag(quad_params, m, b)
     fields = {"m": m, "g": ROTORPY_G, "Jxx": jxx, "Jyy": jyy, "Jzz": jzz, "l": arm, "b": b,
-              "d": d, "Jp": 0.0, "Cdx": 0.0, "Cdy": 0.0, "Cdz": 0.0, "Cap": 0.0, "Caq": 0.0,
-              "Car": 0.0, "rated_rpm": w_max / RPM_TO_RAD_S, "model": "rigid_body",
-              "drag": False, "ground_effect": False}
+              "d": d, "Jp": 0.0, "Cdx": cd_xy, "Cdy": cd_xy, "Cdz": cd_z, "Cap": 0.0,
+              "Caq": 0.0, "Car": 0.0, "rated_rpm": w_max / RPM_TO_RAD_S, "model": "rigid_body",
+              "drag": cd_xy > 0.0 or cd_z > 0.0, "ground_effect": False}
     if "rotor_radius" in quad_params:
         fields["R"] = _number(quad_params, "rotor_radius")
     try:
