@@ -33,11 +33,12 @@ FAST = dict(plant_epochs=30, init_epochs=30, max_nfev=3)
 # nnmrac-offline 0.00287 -> 0.00289, nnmrac-online 0.00299 -> 0.00300
 MEASURED = {
     # since the prefilter's start at the vehicle and the attitude-lag lead (issue 18,
-    # tuned.PREFILTER_FROM_VEHICLE, tuned.ATTITUDE_LAG_S)
-    ("helical", "mrac"): 0.00264, ("helical", "nnmrac-offline"): 0.00255,
-    ("helical", "nnmrac-online"): 0.00266,  # attitude networks online (issue 10 item 6)
-    ("main", "mrac"): 0.00272, ("main", "nnmrac-offline"): 0.00263,
-    ("main", "nnmrac-online"): 0.00272,
+    # tuned.PREFILTER_FROM_VEHICLE, tuned.ATTITUDE_LAG_S), and its entry at 0.3 of the
+    # vehicle's acceleration with no lead on z (tuned.prefilter_entry, tuned.lead)
+    ("helical", "mrac"): 0.00233, ("helical", "nnmrac-offline"): 0.00230,
+    ("helical", "nnmrac-online"): 0.00241,  # attitude networks online (issue 10 item 6)
+    ("main", "mrac"): 0.00274, ("main", "nnmrac-offline"): 0.00265,
+    ("main", "nnmrac-online"): 0.00274,
 }
 
 

@@ -44,7 +44,7 @@ derivations (docs/paper-map.md, "The tuned profile"):
    prefilter's sample carries a_d + tau j_d (:func:`lead`, control/prefilter.py), so r
    gains tau j_d / wn_p^2. The vertical force is the collective's, which goes through no
    attitude loop: z has no lead (``THRUST_LAG_S`` = 0; with 45 ms on z too, RotorPy's
-   min-snap, which climbs and sinks, lost 0.3 cm). The reference model's output then leads
+   min-snap, which climbs and sinks, lost 0.08 cm). The reference model's output then leads
    the path by tau j_d / wn_p^2 (1.2 mm on the helix) and the vehicle, a lag behind it,
    flies on the path (so the logged model-following error, ``rmse_model_following_m``,
    carries that lead). Every tuned position law that reads the prefilter's sample gets it:
