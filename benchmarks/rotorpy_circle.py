@@ -40,8 +40,11 @@ PIECES = ("allocation", "thrust_budget", "prefilter", "hedging")
 def mrac_variant(pieces):
     """The tuned mrac stack with only ``pieces`` of issue 18's saturation handling (PIECES:
     the prioritising allocation, the conversion's thrust budget, the rate- and
-    acceleration-limited prefilter of the position reference (control/prefilter.py), the hedging of both reference models); none: ``mrac.POSITION_TUNED_PRE`` /
-    ``ATTITUDE_TUNED_PRE``, the tuned laws as they were before (the issue's figures)."""
+    acceleration-limited prefilter of the position reference (control/prefilter.py: with its
+    entry from the vehicle's state and the attitude-lag lead, which it carries), the hedging
+    of both reference models); none: ``mrac.POSITION_TUNED_PRE`` / ``ATTITUDE_TUNED_PRE``,
+    the tuned laws as they were before (the issue's figures with Cd = 0; the laws now take
+    the Hummingbird's rotor drag, interop.rotorpy.rotor_drag)."""
     import dataclasses
 
     from quadmrac.control import levels, mrac
