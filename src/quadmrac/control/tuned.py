@@ -39,7 +39,7 @@ derivations (docs/paper-map.md, "The tuned profile"):
 7. **Attitude-lag lead** (issue 18): the force the position law asks for arrives through the
    attitude loop, which follows q_d about ``ATTITUDE_LAG_S`` = 2 zeta_a / wn_a = 45 ms late
    (the 40 rad/s model's low-frequency lag, the same for every vehicle: the attitude gains
-   are matched to its inertia; measured 42-48 ms on RotorPy's Hummingbird as on Table 1's
+   are matched to its inertia; measured 42-47 ms on RotorPy's Hummingbird as on Table 1's
    vehicle); the feed-forward m a_d is taken that far ahead, m (a_d + tau j_d): the
    prefilter's sample carries a_d + tau j_d (:func:`lead`, control/prefilter.py), so r
    gains tau j_d / wn_p^2. The vertical force is the collective's, which goes through no
