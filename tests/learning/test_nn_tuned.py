@@ -33,13 +33,14 @@ FAST = dict(plant_epochs=30, init_epochs=30, max_nfev=3)
 # nnmrac-offline 0.00287 -> 0.00289, nnmrac-online 0.00299 -> 0.00300
 MEASURED = {
     # since the prefilter's start at the vehicle and the attitude-lag lead (issue 18,
-    # tuned.PREFILTER_FROM_VEHICLE, tuned.ATTITUDE_LAG_S)
-    ("helical", "mrac"): 0.00264, ("helical", "nnmrac-offline"): 0.00255,
-    # attitude networks online (issue 10 item 6); their learnt change zero at rest and the
-    # position network's change zero at rest (rnnstr / nnmrac ZERO_AT_REST): 0.00266, 0.00272
-    ("helical", "nnmrac-online"): 0.00254,
-    ("main", "mrac"): 0.00272, ("main", "nnmrac-offline"): 0.00263,
-    ("main", "nnmrac-online"): 0.00264,
+    # tuned.PREFILTER_FROM_VEHICLE, tuned.ATTITUDE_LAG_S), and its entry at 0.3 of the
+    # vehicle's acceleration with no lead on z (tuned.prefilter_entry, tuned.lead)
+    ("helical", "mrac"): 0.00233, ("helical", "nnmrac-offline"): 0.00230,
+    # attitude networks online (issue 10 item 6); their learnt change leaks back at rest and
+    # the position network's change is zero at rest (rnnstr.REST_LEAK, nnmrac.ZERO_AT_REST)
+    ("helical", "nnmrac-online"): 0.00228,
+    ("main", "mrac"): 0.00274, ("main", "nnmrac-offline"): 0.00266,
+    ("main", "nnmrac-online"): 0.00268,
 }
 
 
