@@ -311,7 +311,14 @@ HOLD_NETWORK = False
 # (errors, velocities) 0, where the teacher makes no change (the training target) but the
 # fitted network is a few mN off (theta_1 x: -1.7 mN at hover, -2.1 mN after a 0.5 m step,
 # y: +0.6 mN). The teacher integrates such a bias away only on the slow tail of its bias
-# adaptation (about 9 s), which the steps' settled window sees (docs/bench.md, "The steps")
+# adaptation (about 9 s), which the steps' settled window sees (docs/bench.md, "The steps").
+# The output at rest is the offline weights' (online too): with the online weights it moved
+# with every online step, which then followed the gradient of net(x) alone, not of the change
+# net(x) - net(x_rest) it made; the weights drifted without bound in the drift test (e-mod:
+# max |w - w0| 176 after 10 min and still rising, against 4.9 before zero at rest). Online,
+# the change the rule learns in a step's transient then stays at rest: step-0.5 1.38x of
+# mrac's settled residual (1.09x with the drifting version; a leak toward the offline
+# weights inside the dead zone changed nothing: the rule's error is past it there)
 ZERO_AT_REST = True
 
 
@@ -363,10 +370,14 @@ def position_tick_tuned(law, x, ref, out):
                 xin[j] = axes[i, S_TEACHER + k]
                 if residual:  # held inside the training range
                     xin[j] = min(max(xin[j], x_min[j]), x_max[j])
-    if residual and ZERO_AT_REST:  # the network at rest, into err (rewritten below)
+    if residual and ZERO_AT_REST:  # the offline network at rest, into err (rewritten below)
         for j in range(12):
             xin[j] = min(max(0.0, x_min[j]), x_max[j])
-        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err)
+        if mode == MODE_ONLINE:
+            V1, c1, V2, c2 = flat_weights(_blocks(law, o, 6)[2], 0, n_in, n_h, n_out)
+            ffnn_forward_one(V1, c1, V2, c2, x_min, x_max, y_min, y_max, xin, err)
+        else:
+            ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err)
     for i in range(3):
         xin[4 * i] = rr[i] - x[i]
         xin[4 * i + 1] = x[3 + i]
