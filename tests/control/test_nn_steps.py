@@ -29,14 +29,5 @@ def test_offline_nnmrac_settles_the_step_within_1_2x_of_mrac(rmse):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 18 target missed for nnmrac-online on the step: "
-                   "1.38x of mrac since its online rule's output at rest is the offline "
-                   "weights' (bounded weights in the drift test); see nnmrac.ZERO_AT_REST")
 def test_online_nnmrac_settles_the_step_within_1_2x_of_mrac(rmse):
-    assert rmse["nnmrac-online"] <= 1.2 * rmse["mrac"]
-
-
-@pytest.mark.slow
-def test_online_nnmrac_settles_the_step_within_1_5x_of_mrac(rmse):
-    # what holds today (1.38x): a regression guard, not the target
-    assert rmse["nnmrac-online"] <= 1.5 * rmse["mrac"]
+    assert rmse["nnmrac-online"] <= 1.2 * rmse["mrac"]  # 1.08x (1.59x before)

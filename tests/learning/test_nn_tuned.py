@@ -37,11 +37,11 @@ MEASURED = {
     # vehicle's acceleration with no lead on z (tuned.prefilter_entry, tuned.lead)
     ("helical", "mrac"): 0.00233, ("helical", "nnmrac-offline"): 0.00230,
     # attitude networks online (issue 10 item 6); their learnt change leaks back at rest and
-    # the position network's change is taken from the offline weights' output at rest
-    # (rnnstr.REST_LEAK, nnmrac.ZERO_AT_REST)
-    ("helical", "nnmrac-online"): 0.00242,
+    # the position network's change is zero at rest, its online step along the change's
+    # gradient (rnnstr.REST_LEAK, nnmrac.ZERO_AT_REST)
+    ("helical", "nnmrac-online"): 0.00229,
     ("main", "mrac"): 0.00274, ("main", "nnmrac-offline"): 0.00266,
-    ("main", "nnmrac-online"): 0.00274,
+    ("main", "nnmrac-online"): 0.00267,
 }
 
 

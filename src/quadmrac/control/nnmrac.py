@@ -126,22 +126,29 @@ def nn_position_update_robust(online, cfg, st, W1, b1, W2, b2, x_min, x_max, y_m
         mrac.ref_model_step(c, st[i, mrac.S_XM:mrac.S_XM + 2], r)
     if online:
         online_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, lr, rob, w, w0,
-                    w_prev, cfg[0, mrac.C_H], np.sqrt(e2))
+                    w_prev, cfg[0, mrac.C_H], np.sqrt(e2), xin, False)
 
 
 @njit(cache=True, inline="always")
 def online_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, lr, rob, w, w0, w_prev,
-                h, e_norm):
+                h, e_norm, x_rest, at_rest):
     """The online rule (eq. 54-55, normalised) with the robust modification ``rob`` =
     [code, nn_e0, nn_sigma, nn_bound, eps]: the dead-zone is the update's threshold, the other
-    modifications act on the weights after the step (robust.weights_modify)."""
+    modifications act on the weights after the step (robust.weights_modify). ``at_rest``: the
+    network's change is net(x) - net(x_rest) (tuned, ZERO_AT_REST) and the step follows its
+    gradient, g(x) - g(x_rest): the update at x with the error, then at x_rest with -error."""
     code = int(rob[0])
     if code == robust.PROJECTION:  # (an element loop, not w_prev[:] = w: Numba compiles a
         for iw in range(w.shape[0]):  # slice assignment's error message into its callers)
             w_prev[iw] = w[iw]
-    ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err,
-                           lr / max_grad_norm2(W1, b1, W2, x_min, x_max, xin),
-                           robust.threshold(code, rob[1]))
+    g = lr / max_grad_norm2(W1, b1, W2, x_min, x_max, xin)
+    if ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, g,
+                              robust.threshold(code, rob[1])) and at_rest:
+        for j in range(err.shape[0]):
+            err[j] = -err[j]
+        ffnn_online_update_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, x_rest, err, g, 0.0)
+        for j in range(err.shape[0]):
+            err[j] = -err[j]
     if code != robust.NONE and code != robust.DEADZONE:
         robust.weights_modify(code, w, w_prev, w0, h, rob[2], e_norm, rob[3], rob[4])
 
@@ -312,13 +319,10 @@ HOLD_NETWORK = False
 # fitted network is a few mN off (theta_1 x: -1.7 mN at hover, -2.1 mN after a 0.5 m step,
 # y: +0.6 mN). The teacher integrates such a bias away only on the slow tail of its bias
 # adaptation (about 9 s), which the steps' settled window sees (docs/bench.md, "The steps").
-# The output at rest is the offline weights' (online too): with the online weights it moved
-# with every online step, which then followed the gradient of net(x) alone, not of the change
-# net(x) - net(x_rest) it made; the weights drifted without bound in the drift test (e-mod:
-# max |w - w0| 176 after 10 min and still rising, against 4.9 before zero at rest). Online,
-# the change the rule learns in a step's transient then stays at rest: step-0.5 1.38x of
-# mrac's settled residual (1.09x with the drifting version; a leak toward the offline
-# weights inside the dead zone changed nothing: the rule's error is past it there)
+# Online, the rule steps along the gradient of that change, g(x) - g(x_rest) (its update at x
+# with the error e, then at x_rest with -e): a step along g(x) alone, as the plain rule takes,
+# is not the gradient of the change it makes, and the weights drifted without bound in the
+# drift test (e-mod: max |w - w0| 176 after 10 min and still rising, against 4.3 with it)
 ZERO_AT_REST = True
 
 
@@ -370,14 +374,12 @@ def position_tick_tuned(law, x, ref, out):
                 xin[j] = axes[i, S_TEACHER + k]
                 if residual:  # held inside the training range
                     xin[j] = min(max(xin[j], x_min[j]), x_max[j])
-    if residual and ZERO_AT_REST:  # the offline network at rest, into err (rewritten below)
+    if residual and ZERO_AT_REST:  # the network at rest, into err (rewritten below)
         for j in range(12):
             xin[j] = min(max(0.0, x_min[j]), x_max[j])
-        if mode == MODE_ONLINE:
-            V1, c1, V2, c2 = flat_weights(_blocks(law, o, 6)[2], 0, n_in, n_h, n_out)
-            ffnn_forward_one(V1, c1, V2, c2, x_min, x_max, y_min, y_max, xin, err)
-        else:
-            ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err)
+        ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err)
+        for j in range(n_in):  # kept for the online step at rest (work after uv, rr)
+            w[n_in + 2 * n_out + 6 + j] = xin[j]
     for i in range(3):
         xin[4 * i] = rr[i] - x[i]
         xin[4 * i + 1] = x[3 + i]
@@ -415,9 +417,10 @@ def position_tick_tuned(law, x, ref, out):
             err[3 * i + k] = axes[i, S_TEACHER + k] - yout[3 * i + k]
         mrac.ref_model_step(c, axes[i, mrac.S_XM:mrac.S_XM + 2], rr[i])
     if mode == MODE_ONLINE and not held_net:
-        rob, wf, w0, w_prev = _blocks(law, o, 6)
+        rob, wf, w0, w_prev = _blocks(law, o, 6 + n_in)
         online_step(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err, lr, rob, wf, w0,
-                    w_prev, cfg[mrac.C_H], np.sqrt(e2))
+                    w_prev, cfg[mrac.C_H], np.sqrt(e2),
+                    w[n_in + 2 * n_out + 6:n_in + 2 * n_out + 6 + n_in], ZERO_AT_REST)
     out[CMD_U1] = convert_thrust_first(uv, ref[REF_YAW], x[2],
                                        cfg[mrac.N_AX_CFG:mrac.N_AX_CFG + 21],
                                        out[CMD_QD:CMD_QD + 4], tan_tilt, cfg[mrac.C_FMAX])
@@ -431,8 +434,9 @@ def _build_tuned(params, dt, x0, networks, mode: int) -> Law:
     x0 = np.asarray(x0, dtype=float)
     axes = np.concatenate([np.concatenate([mrac.axis_initial_state((v, 0.0)), np.zeros(3)])
                            for v in x0[:3]])  # the teacher starts at the nominal values, 0
+    n_in = 0 if networks is None or "position" not in networks else networks["position"].W1.shape[1]
     law = _net_law(OFFLINE_TUNED.id, tuned.level_cfg(params, dt, "position"), mode,
-                   np.concatenate([axes, x0[:3]]), networks, 6, "tuned")
+                   np.concatenate([axes, x0[:3]]), networks, 6 + n_in, "tuned")  # uv, rr, x_rest
     # the prefilter's state and work after everything else (control/prefilter.py)
     return law._replace(state=np.r_[law.state, prefilter.state_block()],
                         work=np.zeros(law.work.size + prefilter.N_PF_WORK))
