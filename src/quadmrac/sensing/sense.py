@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from ..numba_cache import njit
 from . import config as C
 from .complementary import cf_step
 from .ekf import (
@@ -199,7 +200,11 @@ def build(cfg: C.SensingConfig, dt: float, seed: int, x0, g: float = 9.81) -> Se
                    np.zeros((n_ring, 6)))
 
 
-@compiled
+# the one sensing function that is called, not inlined (everything under it is: sensors.compiled):
+# with ``forceinline`` it was inlined into the command and every flight loop, which then
+# generated the whole EKF again per loop; sim/step.bind's own_flags keeps a dispatcher's own
+# options, so they are set here (inlined, no faster: docs/sensors.md, Speed)
+@njit(cache=True, _nrt=False, forceinline=False)
 def sense(s, k, x, xhat):
     """Sensors then estimator at plant step k on the true state x; ``xhat`` (13) gets what
     the laws see (module docstring)."""
