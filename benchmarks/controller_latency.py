@@ -59,6 +59,7 @@ from quadmrac.model.plant import rotor_speeds_from_controls
 from quadmrac.sensing.sense import sense
 from quadmrac.world.scenario import load_scenario
 from quadmrac.sim.simulate import _prepare, simulate
+from quadmrac.sim.step import _noop_tick
 
 TARGET_US = 5.0
 BLOCK = 1000
@@ -92,7 +93,7 @@ def _clock_pair_ns(n):
 #       2 one clock pair around the whole update. Columns of ``out``: position law with
 #       the conversion (the law's tick), unused (the conversion runs inside the
 #       position law), attitude law (its tick), allocation, whole update (mode 2).
-# Compiled per stack with its laws' ticks bound in (as quadmrac.sim.loop.kernels does).
+# Compiled per stack with its laws' ticks bound in (by name: the ticks alone, timed).
 def _updates_py(mode, j0, count, pos_law, att_law, has_att, p_nom, states, refs, out):
     n = states.shape[0]
     ts = np.zeros(2, np.int64)
@@ -147,7 +148,7 @@ def _updates_py(mode, j0, count, pos_law, att_law, has_att, p_nom, states, refs,
     return acc
 
 
-position_tick, attitude_tick = loop.position_tick, loop.attitude_tick  # bound per stack
+position_tick = attitude_tick = _noop_tick  # bound per stack (_inputs)
 
 
 def _fresh(law):

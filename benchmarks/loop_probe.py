@@ -2,10 +2,11 @@
 
 The probe for the issue-9 speed comparison (``ab_speed.py``). It takes the source of
 ``quadmrac.sim.loop._fly_py``, applies small textual edits, compiles each variant (and a
-``_fly_batch`` around it, as ``quadmrac.sim.loop.kernels`` does) and flies the same
+``_fly_batch`` around it, as ``quadmrac.sim.loop.kernels`` does; the laws are called by
+address, as in the shipped loop) and flies the same
 flights through ``simulate`` / ``simulate_batch`` with each, round robin, in one process:
 
-- ``shipped``: the stack's ``loop.kernels`` as they are;
+- ``shipped``: ``loop.kernels()`` as they are;
 - ``recompiled``: the same source compiled here (the reference for the edited variants:
   compiled the same way, outside the Numba cache);
 - ``no world step``: ``world_step`` replaced by a function that does nothing (p stays the
@@ -67,12 +68,11 @@ def _variant(name: str, edits=(), **globals_):
 
 
 def variants(stack) -> dict:
-    fns = loop.law_functions(stack.position, stack.attitude)
     return {
-        "shipped": loop.kernels(stack.position, stack.attitude),
-        "recompiled": _variant("recompiled", **fns),
-        "no world step": _variant("no world step", world_step=_world_noop, **fns),
-        "p, force, torque loop-local": _variant("local", [_LOCAL], **fns),
+        "shipped": loop.kernels(),
+        "recompiled": _variant("recompiled"),
+        "no world step": _variant("no world step", world_step=_world_noop),
+        "p, force, torque loop-local": _variant("local", [_LOCAL]),
     }
 
 
@@ -88,7 +88,7 @@ def main(argv=None) -> dict:
     steps = round(args.duration / sc.dt)
     stack = get_stack(args.stack)
     vs = variants(stack)
-    key = tuple(v for _, v in sorted(loop.law_functions(stack.position, stack.attitude).items()))
+    key = None  # the one loop of every stack (loop.kernels)
     shipped = loop._KERNELS[key]
 
     def fly(name):

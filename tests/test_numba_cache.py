@@ -150,8 +150,7 @@ def test_kernels_named_for_another_package_version_are_deleted(tmp_path):
 
 def test_a_kernel_name_carries_the_package_digest():
     from quadmrac.sim import loop
-    fns = {**loop.law_functions(None, None), **loop.sensing_functions(False)}
-    name, cacheable = loop.cache_name("_fly", None, None, fns)
+    name, cacheable = loop.cache_name("_fly", None, None, {})
     assert cacheable and name.endswith("_" + loop._package_digest())
     assert loop._KERNEL_FILE.match(f"loop.{name}-1.py311.nbi")
 

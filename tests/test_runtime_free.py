@@ -1,6 +1,6 @@
 """The kernels compiled without Numba's runtime (``_nrt=False``: the plant step,
 ``model.plant.kernel``, the world's and the allocation's steps, the cascade step of sim/step.py
-and its command made by ``bind``, and all of sensing/, ``sensing.sensors.compiled``) skip reference
+and its command, and all of sensing/, ``sensing.sensors.compiled``) skip reference
 counting, which is safe only while none of them hands an array back to a caller compiled with
 the runtime (it would release a reference it was never given: a double free) and the flights'
 arrays are freed exactly once (the runtime's own counts balance)."""
@@ -30,8 +30,9 @@ def _runtime_free_functions():
                 yield mod, fn
 
 
-# plain functions compiled without the runtime per stack (sim.step.bind: the command)
-BOUND = {("quadmrac.sim.step", "_command_py")}
+# plain functions compiled without the runtime under other names (none since the command is
+# one function for every stack, sim/calls.py)
+BOUND: set = set()
 
 
 def test_no_runtime_free_function_returns_an_array():

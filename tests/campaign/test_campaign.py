@@ -151,8 +151,9 @@ def test_two_workers_and_other_batches_same_rows(ref, tmp_path):
 
 def test_each_loop_compiles_once_whatever_the_workers(tmp_path):
     """On an empty Numba cache, 2 local workers and 4 batches of lqr: one worker compiles the
-    loop (the simulator's 'compiling' line once, after the campaign's own line naming it) and
-    the other loads it from the cache; the next run compiles nothing and says nothing."""
+    loop and another the laws (the simulator's 'compiling' lines once each, after the
+    campaign's own line naming the stack), and the flights load them from the cache; the next
+    run compiles nothing and says nothing."""
     spec = write_spec(tmp_path, SPEC.replace('["lqr", "mrac"]', '["lqr"]')
                       .replace("flights = 8", "flights = 4"))
     e = {**env(), "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
@@ -164,9 +165,10 @@ def test_each_loop_compiles_once_whatever_the_workers(tmp_path):
         assert p.returncode == 0, p.stderr
         errs.append(p.stderr)
     cold, warm = errs
-    assert cold.count("compiling the flight loop for 'lqr'") == 1, cold
-    assert ("quadmrac: compiling 1 flight loop (lqr; without sensors) on 2 workers, first time "
-            "only") in cold.splitlines()[0]
+    assert cold.count("compiling the flight loop") == 1, cold
+    assert cold.count("compiling the law 'lqr'") == 1, cold
+    assert ("quadmrac: compiling the flights of 1 stack (lqr; without sensors) on 2 workers, "
+            "first time only") in cold.splitlines()[0]
     assert "compiling" not in warm, warm
     pd.testing.assert_frame_equal(rows(tmp_path / "cold"), rows(tmp_path / "warm"),
                                   check_exact=True)

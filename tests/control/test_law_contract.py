@@ -22,6 +22,7 @@ from quadmrac.control.conversion import convert
 from quadmrac.interop import rotorpy as rotorpy_adapter
 from quadmrac.control.weights import load_weights
 from quadmrac.model.plant import controls_from_rotor_speeds, hover_state
+from quadmrac.sim.step import call_table
 from quadmrac.world.trajectories import hover
 from quadmrac.world.world import make_world
 
@@ -211,8 +212,8 @@ def nets_by_profile():
 
 @pytest.mark.parametrize("prof, level, spec", _table_laws())
 def test_every_table_law_keeps_the_contract(prof, level, spec, nets_by_profile):
-    """Every law of the table, both profiles: a compiled tick (the loop binds it in, there is
-    no dispatcher), a logged row of exactly len(log_names) values, and ticks that move the
+    """Every law of the table, both profiles: a compiled tick (the runners call it by address,
+    there is no dispatcher), a logged row of exactly len(log_names) values, and ticks that move the
     command (a law wired to nothing would leave it at 0)."""
     from numba.core.dispatcher import Dispatcher
 
@@ -242,14 +243,16 @@ def test_every_table_law_keeps_the_contract(prof, level, spec, nets_by_profile):
     if level == "position":
         att = None if spec.output != L.OUT_ATTITUDE else lqr.ATTITUDE
         ctl = rotorpy_adapter.controller(spec, att)
+        calls = call_table(spec, att, routed, routed, ref.reshape(1, -1))
         st = ctl(world, routed, routed, True, False, spec.output, x, xm, ref, pcmd, acmd, u, w,
-                 p.to_array())
+                 p.to_array(), calls)
         got = pcmd
     else:
         ctl = rotorpy_adapter.controller(lqr.POSITION, spec)
+        calls = call_table(lqr.POSITION, spec, routed, routed, ref.reshape(1, -1))
         pcmd[:] = ref
         st = ctl(world, routed, routed, False, True, spec.output, x, xm, ref, pcmd, acmd, u, w,
-                 p.to_array())
+                 p.to_array(), calls)
         got = acmd
     # (the allocation then writes the achieved U and the limited flag into pcmd[CMD_UACH:])
     n = L.CMD_UACH if level == "position" else got.shape[0]

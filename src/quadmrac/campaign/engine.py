@@ -128,7 +128,7 @@ def local_cluster(workers: int):
 
 # ----- the flight loops the tasks fly --------------------------------------------------------------
 def senses(scenario) -> bool:
-    """Whether a scenario has the sensors of sensing/ (:func:`quadmrac.sim.loop.sensing_functions`)."""
+    """Whether a scenario has the sensors of sensing/ (its flights call the estimator)."""
     return getattr(scenario, "sensing", None) is not None
 
 
@@ -182,14 +182,19 @@ def compile_parts(scenario, stack: str, profile: str, laws: bool, sensing_loop: 
 
 
 def is_compiled(key: tuple, numba_threads: int | None = None) -> bool:
-    """Whether Numba's disk cache (or this process) holds the loop (the single-flight one
-    with one thread, else the batch loop) of ``key`` = (stack, profile, sensing)."""
+    """Whether Numba's disk cache (or this process) holds what the flights of ``key`` =
+    (stack, profile, sensing) compile: the loop (the single-flight one with one thread, else
+    the batch loop), the stack's laws' ticks and logs, and the estimator if sensing."""
     from ..control.stacks import get_stack
+    from ..sensing.sense import sense
     from ..sim import loop
 
     stack = get_stack(key[0], key[1])
-    kernels = loop.kernels(stack.position, stack.attitude, key[2])
-    return loop.is_compiled(kernels[0 if numba_threads == 1 else 1])
+    fns = [loop.kernels()[0 if numba_threads == 1 else 1]] + ([sense] if key[2] else [])
+    for spec in (stack.position, stack.attitude):
+        if spec is not None:
+            fns += [f for f in (spec.tick, spec.log_into) if hasattr(f, "overloads")]
+    return all(loop.is_compiled(f) for f in fns)
 
 
 def compile_order(keys) -> list:
@@ -211,12 +216,13 @@ def _loops_line(keys, workers: int) -> str:
     from ..sim.loop import COMPILE_TIME
 
     names = ", ".join(dict.fromkeys(k[0] for k in keys))
+    n = len(dict.fromkeys(k[:2] for k in keys))
     sensed = {k[2] for k in keys}
     which = ("with sensors" if sensed == {True} else "without sensors" if sensed == {False}
              else "with and without sensors")
-    return (f"quadmrac: compiling {len(keys)} flight loop{'s' * (len(keys) != 1)} ({names}; "
-            f"{which}) on {workers} worker{'s' * (workers != 1)}, first time only "
-            f"({COMPILE_TIME} each)")
+    return (f"quadmrac: compiling the flights of {n} stack{'s' * (n != 1)} ({names}; {which}) "
+            f"on {workers} worker{'s' * (workers != 1)}, first time only ({COMPILE_TIME} "
+            "each)")
 
 
 @contextlib.contextmanager

@@ -19,12 +19,12 @@ import numpy as np
 from .. import budget
 from .. import ticks as timing
 from ..control import tuned
-from ..control.law import CMD_QD, OUT_ATTITUDE, make_law
+from ..control.law import CMD_QD, OUT_ATTITUDE, Law, make_law
 from ..control.stacks import PROFILES, UnknownControllerError, get_stack
 from ..model.plant import N_STATE, ground_effect_factor
 from ..model.quaternion import from_euler, product
 from ..sim import loop
-from ..sim.step import world_flags
+from ..sim.step import call_table, world_flags
 from ..sim.prepare import networks as _networks
 from ..sim.prepare import period as _period
 from ..sim.prepare import robust_law as _robust
@@ -207,6 +207,7 @@ class Fleet:
         self.sensor_seeds = np.zeros(self.n, dtype=np.uint64)
         self.rew = np.zeros(self.n)
         self.status = self.ks[:, 2]  # a view: the kernel writes it
+        self._calls = None  # the kernels' call table (_call_table)
 
     # ----- reset, in Python ---------------------------------------------------------------
     def _laws(self, x0):
@@ -264,19 +265,37 @@ class Fleet:
                     self.laws[f"{lv}_{f}"][i] = getattr(law, f)
 
     # ----- step, compiled -----------------------------------------------------------------
+    def _call_table(self) -> np.ndarray:
+        """The kernels' call table (sim.step.call_table): the inner stack's ticks and the
+        estimator for the types the kernel passes (vehicle 0's rows; made once, into
+        ``icfg``)."""
+        if self._calls is None:
+            st, lw, ic = self.stack, self.laws, self.icfg
+            sens = Sensing(*(f[0] for f in self.sens)) if self.sensing else None
+            if st is None:
+                self._calls = call_table(None, None, None, None, None, sens)
+            else:
+                laws = [Law(int(ic[K.I_POS_ID + 2 * j]), int(ic[K.I_POS_OUT + 2 * j]),
+                            *(lw[f"{lv}_{f}"][0] for f in ("cfg", "icfg", "state", "work")))
+                        for j, lv in enumerate(("pos", "att"))]
+                self._calls = call_table(st.position, st.attitude, *laws,
+                                         np.zeros((1, 15)), sens)
+            self.icfg[K.I_CALLS:K.N_ICFG] = self._calls.ravel()
+        return self._calls
+
     def run(self, active: np.ndarray, threads: int = 0) -> None:
         """One env step of the active vehicles with ``self.actions``; every vehicle's
         observation into ``self.obs``, reward into ``self.rew``, status into ``self.status``.
         ``threads`` 0: the serial kernel; n >= 1: the parallel kernel on n Numba threads."""
         wo, lw = self.world, self.laws
+        self._call_table()
         args = (self.icfg, self.cfg, self.p_nom, self.ref_pos, self.ref_env, wo.p0, wo.sched,
                 wo.table, self.now, wo.wind, wo.env, self.buf, lw["pos_cfg"],
                 lw["pos_icfg"], lw["pos_state"], lw["pos_work"], lw["att_cfg"], lw["att_icfg"],
                 lw["att_state"], lw["att_work"], self.xs, self.mem, self.work, self.ks,
                 self.actions, active, self.sens, self.obs2, self.rew)
         st = self.stack
-        serial, parallel = (K.kernels(st.position, st.attitude, self.sensing) if st is not None
-                            else K.kernels(sensing=self.sensing))
+        serial, parallel = K.kernels(sensing=self.sensing)
         what = f"the Gymnasium step for '{st.name}'" + (f" ({st.profile})" if st.profile else "") \
             if st is not None else f"the Gymnasium step ('{self.action}' actions)"
         what += " with sensors" if self.sensing else ""

@@ -48,9 +48,9 @@ from ..numba_cache import njit, prange
 from ..control.law import CMD_WIDTH, OUT_MOMENTS, REF_A, REF_P, REF_V, REF_YAW, Law
 from ..model.params import P_CAP, P_DRAG, P_JXX, P_JYY, P_JZZ, P_MODEL
 from ..model.plant import N_STATE
-from ..sim import loop, step
+from ..sim import loop
 from ..sensing.sensors import I_ON, Sensing
-from ..sim.step import actuate, advance
+from ..sim.step import N_CALLS, actuate, advance, command
 from ..world.world import World
 
 MODE_RATES, MODE_MOMENTS, MODE_OFFSET = 0, 1, 2
@@ -59,7 +59,10 @@ MODE_RATES, MODE_MOMENTS, MODE_OFFSET = 0, 1, 2
 I_MODE, I_EVERY, I_POS_EVERY, I_ATT_EVERY, I_N_ACT, I_HAS_ATT = range(6)
 I_POS_ID, I_POS_OUT, I_ATT_ID, I_ATT_OUT, I_LAST, I_STATIC, I_FAULTY, I_N_A = range(6, 14)
 I_SENSING, I_SEED = 14, 15  # the sensors' seed (World.seed) rides here: 30 arguments at most
-N_ICFG = 16                # (a call with more is *args in Python 3.11, which Numba cannot inline)
+# (a call with more is *args in Python 3.11, which Numba cannot inline); so does the inner
+# stack's call table (sim.step.call_table, flat: address and digest of each row)
+I_CALLS = 16
+N_ICFG = I_CALLS + 2 * N_CALLS
 
 # cfg: floats
 C_DT, C_U1MAX, C_KW = 0, 1, 2
@@ -99,6 +102,7 @@ def _rate_tick(c, p, x, a, u):
 def _advance_py(ic, c, p_nom, ref_pos, ref_env, wo, se, pl, al, x, m, work, kk, a):
     """One env step of one vehicle (``ic[I_EVERY]`` plant steps); the divergence status."""
     mode = ic[I_MODE]
+    calls = ic[I_CALLS:N_ICFG]  # the inner stack's call table (sim.step.call_table), flat
     estimating = False  # issue-18 sensors: laws and rate loop see the estimate
     if se is not None:  # (None: a kernel without sensors; the branch is pruned)
         estimating = se.icfg[I_ON] != 0
@@ -146,12 +150,12 @@ def _advance_py(ic, c, p_nom, ref_pos, ref_env, wo, se, pl, al, x, m, work, kk, 
                 for j in range(3):
                     row[REF_P + j] += a[j] * c[C_OFFSET]
             status = command(wo, sensing, k, x, xm, pl, al, pos_due, att_due, rows, 0, pcmd,
-                             acmd, u, w, se)
+                             acmd, u, w, se, calls)
             due = pos_due or att_due
         else:
             if estimating:  # the sensors and estimator only (no law is due): the estimate xm
                 command(wo, False, k, x, xm, pl, al, False, False, rows, 0, pcmd, acmd, u, w,
-                        se)
+                        se, calls)
             if mode == MODE_RATES and k % att_every == 0:
                 if estimating:
                     _rate_tick(c, p_nom, xm, a, u)
@@ -304,28 +308,24 @@ def _sensing_off(sens, i):
     return False
 
 
-# the names the functions above call, bound per inner stack by kernels() (never flown as such)
-command = _advance = _vehicle = None
+# the names the functions above call, bound by kernels() (never flown as such)
+_advance = _vehicle = None
 vehicle_sensing, sensing_on = _no_sensing, _sensing_off
 
 _KERNELS: dict = {}
 
 
 def kernels(position=None, attitude=None, sensing: bool = False):
-    """(step_serial, step_parallel) compiled for an inner stack's two LawSpecs (None: no inner
-    stack, the rates and moments actions), cached on disk per combination of tick functions as
-    :func:`quadmrac.sim.loop.kernels` is. ``sensing``: whether the vehicles have the sensors
-    and estimator of sensing/ (False: compiled without them, and must not be given a Sensing
-    that is on)."""
-    fns = loop.law_functions(position, attitude)
-    fns = {"position_tick": fns["position_tick"], "attitude_tick": fns["attitude_tick"],
-           "sense": loop.sensing_functions(sensing)["sense"]}
-    key = (fns["position_tick"], fns["attitude_tick"], fns["sense"])
-    if key not in _KERNELS:
-        name, cache = loop.cache_name("_gym", position, attitude, fns)
-        cmd = step.bind(loop._rebind, name, fns["position_tick"], fns["attitude_tick"], cache,
-                        fns["sense"])
-        adv = njit(cache=cache)(loop._rebind(_advance_py, "_advance" + name, command=cmd))
+    """(step_serial, step_parallel), one pair for every inner stack (``position`` and
+    ``attitude`` are kept for callers written against the per-stack kernels of before): the
+    inner stack's laws and the estimator are called by address, through the call table the
+    kernels are given (:func:`quadmrac.sim.step.call_table`), as in the flight loop.
+    ``sensing``: whether the vehicles have the sensors and estimator of sensing/ (False:
+    compiled without them, and must not be given a Sensing that is on)."""
+    if sensing not in _KERNELS:
+        name, cache = loop.cache_name("_gym", None, None, {"sensing": _vehicle_sensing}
+                                      if sensing else {})
+        adv = njit(cache=cache)(loop._rebind(_advance_py, "_advance" + name))
         # a kernel without sensors takes a placeholder array for ``sens`` and gives _advance
         # and the command None: a NamedTuple argument costs about 2.5 us of Numba's typing per
         # call, a tenth of a single env's step
@@ -336,5 +336,5 @@ def kernels(position=None, attitude=None, sensing: bool = False):
         serial = njit(cache=cache)(loop._rebind(_serial_py, "_serial" + name, _vehicle=veh))
         par = njit(cache=cache, parallel=True)(loop._rebind(_parallel_py, "_parallel" + name,
                                                             _vehicle=veh))
-        _KERNELS[key] = (serial, par)
-    return _KERNELS[key]
+        _KERNELS[sensing] = (serial, par)
+    return _KERNELS[sensing]

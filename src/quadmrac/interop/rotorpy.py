@@ -39,7 +39,7 @@ from ..control.stacks import Stack, get_stack
 from ..model.params import RPM_TO_RAD_S, ParameterError, QuadrotorParams
 from ..model.plant import N_STATE
 from ..sim import loop, step
-from ..sim.step import DIVERGENCE_REASONS, allocate
+from ..sim.step import DIVERGENCE_REASONS, allocate, command
 from ..world.world import make_world
 
 # quadmrac's X layout (quadmrac.model.plant): rotor i at body (sign x * l, sign y * l), and the
@@ -293,7 +293,7 @@ class QuadmracController:
         self.position_period = _period(pos, position_rate_hz, self.networks)
         self.attitude_period = (_period(att, attitude_rate_hz, self.networks)
                                 if att is not None else None)
-        self._controller = controller(pos, att)  # compiled for the stack's own ticks
+        self._controller = controller()  # every stack's (the laws: by address, _start)
         self._p_nom = self.params.to_array()
         self._world = make_world(self._p_nom)  # no world here: RotorPy's is the world
         self._last = (att or pos).output
@@ -321,6 +321,8 @@ class QuadmracController:
             self.attitude_law = att.build(self.params, self.attitude_period, x.copy(),
                                           self.networks)
         self._att_or_none = self.attitude_law or L.make_law(-1, self.position_law.output, (), ())
+        self._calls = step.call_table(pos, att, self.position_law, self._att_or_none,
+                                      np.zeros((1, L.REF_WIDTH)))
         self._t0 = self._t_last = t
         loop.announce(self._controller, f"the RotorPy controller for '{self.stack.name}'")
 
@@ -350,7 +352,8 @@ class QuadmracController:
         if pos_due or att_due:  # the loop's command and allocation (sim.step; achieved U into pcmd)
             status = self._controller(self._world, self.position_law, self._att_or_none,
                                       pos_due, att_due, self._last, x, self._xm, self._ref,
-                                      self._pcmd, self._acmd, self._u, self._w, self._p_nom)
+                                      self._pcmd, self._acmd, self._u, self._w, self._p_nom,
+                                      self._calls)
             if status != 0:
                 raise RuntimeError(f"stack '{self.stack.name}': {DIVERGENCE_REASONS[status]}")
         self._t_last = t
@@ -375,29 +378,26 @@ class QuadmracController:
 
 
 def _controller_py(world, pos_law, att_law, pos_due, att_due, last, x, xm, ref, pcmd, acmd, u, w,
-                   p_nom):
+                   p_nom, calls):
     status = command(world, False, 0, x, xm, pos_law, att_law, pos_due, att_due,
-                     ref.reshape((1, ref.shape[0])), 0, pcmd, acmd, u, w)
+                     ref.reshape((1, ref.shape[0])), 0, pcmd, acmd, u, w, None, calls)
     allocate(last, p_nom, u, w, pcmd)
     return status
 
 
-command = None  # bound per stack by controller()
 _CONTROLLERS: dict = {}
 
 
-def controller(position, attitude):
-    """The compiled command of a stack for RotorPy's calls: the flight loop's (sim.step) tick
-    of the laws that are due, routing and allocation, with the stack's ticks bound in, cached
-    on disk as the loop is (:func:`quadmrac.sim.loop.kernels`)."""
-    fns = loop.law_functions(position, attitude)
-    key = (fns["position_tick"], fns["attitude_tick"])
-    if key not in _CONTROLLERS:
-        name, cache = loop.cache_name("_rotorpy", position, attitude,
-                                      {k: fns[k] for k in ("position_tick", "attitude_tick")})
-        cmd = step.bind(loop._rebind, name, *key, cache)
-        _CONTROLLERS[key] = njit(cache=cache)(loop._rebind(_controller_py, name, command=cmd))
-    return _CONTROLLERS[key]
+def controller(position=None, attitude=None):
+    """The compiled command for RotorPy's calls, one for every stack (the arguments are kept
+    for callers written against the per-stack controllers of before): the flight loop's
+    (sim.step) tick of the laws that are due, routing and allocation, the laws called by
+    address through the call table it is given (:func:`quadmrac.sim.step.call_table`),
+    cached on disk as the loop is (:func:`quadmrac.sim.loop.kernels`)."""
+    if not _CONTROLLERS:
+        name, cache = loop.cache_name("_rotorpy", None, None, {})
+        _CONTROLLERS[None] = njit(cache=cache)(loop._rebind(_controller_py, name))
+    return _CONTROLLERS[None]
 
 
 def se3_rotorpy_stack(quad_params: Mapping | None = None) -> Stack:

@@ -201,9 +201,8 @@ def build(cfg: C.SensingConfig, dt: float, seed: int, x0, g: float = 9.81) -> Se
 
 
 # the one sensing function that is called, not inlined (everything under it is: sensors.compiled):
-# with ``forceinline`` it was inlined into the command and every flight loop, which then
-# generated the whole EKF again per loop; sim/step.bind's own_flags keeps a dispatcher's own
-# options, so they are set here (inlined, no faster: docs/sensors.md, Speed)
+# the runners call it by address (sim/calls.py), so its code is generated once, not again in
+# every flight loop (inlined, it was no faster: docs/sensors.md, Speed)
 @njit(cache=True, _nrt=False, forceinline=False)
 def sense(s, k, x, xhat):
     """Sensors then estimator at plant step k on the true state x; ``xhat`` (13) gets what

@@ -3,9 +3,11 @@
 One plant step of ``dt`` (RK4, :mod:`quadmrac.model.plant`) per iteration; the position-level
 law runs every ``pos_every`` steps, the attitude-level law every ``att_every`` steps, and
 their outputs are held in between (zero-order hold). The loop knows laws only as
-:class:`~quadmrac.control.law.Law` values and calls their own compiled tick and log functions:
-:func:`kernels` compiles it for one stack's laws (every stack, built-in or a user's), cached on
-disk per combination of functions, so a first flight compiles only the laws it flies.
+:class:`~quadmrac.control.law.Law` values and calls their own compiled tick and log functions
+by address, through the flight's call table (:func:`call_table`, :mod:`quadmrac.sim.calls`):
+one loop, compiled once (:func:`kernels`), flies every stack, built-in or a user's, with or
+without sensors; a first flight compiles only the laws it flies (and the estimator if it
+has sensors), each on its own.
 
 Order within plant step k (t = k dt): sensors (issue 18, if the flight has them:
 :func:`quadmrac.sensing.sense.sense` runs the IMU, position and heading sources and the
@@ -18,7 +20,7 @@ goes back to the laws in the command vector, ``CMD_UACH``) -> rotor faults
 (the speeds the plant sees) -> world step (true parameters, disturbance and wind force and
 torque at t and x) -> log (if due: the true state at t and the inputs applied over
 [t, t + dt)) -> plant step -> divergence checks. The step is :mod:`quadmrac.sim.step`'s
-(its command, bound per stack by :func:`kernels`, its actuate and advance), the one the
+(its command, its actuate and advance), the one the
 Gymnasium kernel and the RotorPy adapter call; the loop adds the log.
 
 Divergence stops the flight and is a result: a non-finite state, an attitude flip (body z
@@ -41,17 +43,19 @@ import numpy as np
 
 from .. import numba_cache
 from ..numba_cache import njit, prange
-from ..control.allocation import allocate_into
 from ..control.law import CMD_QD, CMD_WIDTH, OUT_ATTITUDE, Law
 from ..model.plant import N_STATE, controls_from_rotor_speeds, ground_effect_factor
 from ..sensing.sense import measurement_into, reads_only_at_ticks, sense
 from ..sensing.sensors import I_ON, Sensing
-from ..world.world import World, world_measure, world_rotors, world_step
+from ..world.world import World
 from . import step
-from .step import (CRASH_SPEED, DIVERGENCE_REASONS, RUNAWAY_DISTANCE, _noop_sense, _noop_tick,
-                   actuate, advance, world_flags)
+from .calls import call_at
+from .step import (CALL_ATTITUDE_LOG, CALL_POSITION_LOG, CRASH_SPEED, DIVERGENCE_REASONS,
+                   RUNAWAY_DISTANCE, _noop_log, _noop_tick, actuate, advance, command,
+                   world_flags)
 
-__all__ = ["CRASH_SPEED", "DIVERGENCE_REASONS", "LOGS", "RUNAWAY_DISTANCE", "kernels"]
+__all__ = ["CRASH_SPEED", "DIVERGENCE_REASONS", "LOGS", "RUNAWAY_DISTANCE", "call_table",
+           "kernels"]
 
 # the log arrays, in _fly's argument order
 LOGS = ("log_x", "log_qd", "log_ucmd", "log_uapp", "log_w", "log_force", "log_torque",
@@ -60,7 +64,7 @@ LOGS = ("log_x", "log_qd", "log_ucmd", "log_uapp", "log_w", "log_force", "log_to
 
 def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_every,
             att_every, log_every, ref, log_x, log_qd, log_ucmd, log_uapp, log_w, log_force,
-            log_torque, log_pos, log_att, log_xhat, log_meas):
+            log_torque, log_pos, log_att, log_xhat, log_meas, calls):
     x = x0.copy()
     xn = np.empty(N_STATE)
     work = np.empty((5, N_STATE))
@@ -109,7 +113,7 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
         pos_due = k % pos_every == 0
         att_due = has_att and k % att_every == 0
         status = command(world, sensing, k, x, xm, pos_law, att_law, pos_due, att_due, ref,
-                         k // pos_every, pcmd, acmd, u, w, sens)
+                         k // pos_every, pcmd, acmd, u, w, sens, calls)
         actuate(pos_due or att_due, last, static, faulty, world, k * dt, x, p_nom, u, w, wr, p,
                 force, torque, pcmd)
         if k % log_every == 0:
@@ -118,9 +122,9 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
             i = n_log
             for c in range(N_STATE):
                 log_x[i, c] = x[c]
-            position_log(pos_law, log_pos[i])
+            call_at(calls, CALL_POSITION_LOG, (pos_law, log_pos[i]))
             if has_att:
-                attitude_log(att_law, log_att[i])
+                call_at(calls, CALL_ATTITUDE_LOG, (att_law, log_att[i]))
             for c in range(4):  # NaN for a law with no desired attitude (moments, rotors)
                 log_qd[i, c] = pcmd[CMD_QD + c] if gives_qd else np.nan
             controls_from_rotor_speeds(wr, p, uapp)
@@ -159,7 +163,7 @@ def _fly_batch_py(pos_id, pos_out, pos_cfg, pos_icfg, pos_state, pos_work,
                   s_icfg, s_state, s_rng, s_pend, s_est, s_ring_x, s_ring_p, s_ring_u, x0, dt,
                   n_steps, pos_every, att_every, log_every, ref, log_x, log_qd, log_ucmd,
                   log_uapp, log_w, log_force, log_torque, log_pos, log_att, log_xhat, log_meas,
-                  out):
+                  out, calls):
     for i in prange(x0.shape[0]):
         pl = Law(pos_id, pos_out, pos_cfg[i], pos_icfg[i], pos_state[i], pos_work[i])
         al = Law(att_id, att_out, att_cfg[i], att_icfg[i], att_state[i], att_work[i])
@@ -170,7 +174,7 @@ def _fly_batch_py(pos_id, pos_out, pos_cfg, pos_icfg, pos_state, pos_work,
         n, st, ke = _fly(pl, al, has_att, p_nom[i], wo, se, x0[i], dt, n_steps, pos_every,
                          att_every, log_every, ref[i], log_x[i], log_qd[i], log_ucmd[i],
                          log_uapp[i], log_w[i], log_force[i], log_torque[i], log_pos[i],
-                         log_att[i], log_xhat[i], log_meas[i])
+                         log_att[i], log_xhat[i], log_meas[i], calls)
         out[i, 0] = n
         out[i, 1] = st
         out[i, 2] = ke
@@ -186,30 +190,14 @@ def _rebind(fn, name: str, **globals_):
     return f
 
 
-@njit(cache=True)
-def _noop_log(law, row):
-    pass
+_fly = None  # the loop _fly_batch_py flies, bound by kernels()
 
 
-@njit(cache=True)
-def _noop_reads(s, every_a, every_b, every_c):  # a flight without the sensors of sensing/
-    return False
-
-
-# the names _fly_py and _fly_batch_py call, bound per stack by kernels() (these are never flown)
-position_tick = attitude_tick = _noop_tick
-position_log = attitude_log = _noop_log
-command = _fly = None
-
-
-# ----- per-stack specialisation ----------------------------------------------------------------
-# Each stack flies a loop compiled for its own laws only: _fly_py with the laws' tick and log
-# functions bound in place of the names position_tick, ... (the stack table has no dispatcher).
-# Numba's disk cache names a function's cache files after its qualname and checks only the
-# stamp of the file that defines it (this one), so the qualname carries a digest of the
-# functions bound in and of every source file the loop depends on (the package's modules and
-# the laws' own files): a law edited since the loop was cached gets a new name, never the old
-# code.
+# ----- kernels named for the package's sources -------------------------------------------------
+# The loop (and the gym's and RotorPy's kernels) are compiled under a name made by cache_name:
+# Numba's disk cache names a function's cache files after its qualname, so the qualname carries
+# a digest of any functions bound in (globals replaced by _rebind) and of every source file of
+# the package (a kernel cached for other sources gets a new name, never the old code).
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -250,17 +238,6 @@ def law_functions(position, attitude) -> dict:
             "attitude_tick": _noop_tick if attitude is None else attitude.tick,
             "attitude_log": (_noop_log if attitude is None or attitude.log_into is None
                              else attitude.log_into)}
-
-
-def sensing_functions(sensing: bool) -> dict:
-    """The sensors and estimator of sensing/ (``sense``, ``measurement_into``,
-    ``reads_only_at_ticks``) for a loop whose flights have them, else no-ops: a flight without
-    them never compiles the EKF (issue 19: compile what is flown)."""
-    if sensing:
-        return {"sense": sense, "measurement_into": measurement_into,
-                "reads_only_at_ticks": reads_only_at_ticks}
-    return {"sense": _noop_sense, "measurement_into": _noop_log,
-            "reads_only_at_ticks": _noop_reads}
 
 
 def cache_name(prefix: str, position, attitude, functions: dict):
@@ -328,80 +305,64 @@ def prune_stale(folders=None) -> int:
 _KERNELS: dict = {}
 
 
-def kernels(position, attitude, sensing: bool = True):
-    """(fly, fly_batch): the loop and the parallel batch loop compiled for two
-    :class:`~quadmrac.control.law.LawSpec` (attitude None when the position law outputs
-    moments or rotor speeds), cached on disk per combination of tick and log functions.
-    ``sensing``: whether the flights have the sensors of sensing/ (False: the loop is compiled
-    without them, and must not be given a Sensing that is on)."""
-    fns = {**law_functions(position, attitude), **sensing_functions(sensing)}
-    key = tuple(fns[k] for k in sorted(fns))
-    if key not in _KERNELS:
-        name, cacheable = cache_name("_fly", position, attitude, fns)
-        cmd = step.bind(_rebind, name, fns["position_tick"], fns["attitude_tick"], cacheable,
-                        fns["sense"])
-        fly = njit(cache=cacheable)(_rebind(_fly_py, name, command=cmd, **fns))
+def kernels(position=None, attitude=None, sensing: bool = True):
+    """(fly, fly_batch): the flight loop and the parallel batch loop, one pair for every stack
+    and every world (the arguments are kept for callers written against the per-stack loops of
+    before): a loop calls its laws and the estimator by address, through the flight's call
+    table (:func:`call_table`, :mod:`quadmrac.sim.calls`), so it holds none of their code.
+    Cached on disk under a name that carries the package's digest (:func:`cache_name`)."""
+    if not _KERNELS:
+        name, cacheable = cache_name("_fly", None, None, {})
+        fly = njit(cache=cacheable)(_rebind(_fly_py, name))
         batch = njit(cache=cacheable, parallel=True)(
             _rebind(_fly_batch_py, "_fly_batch" + name[4:], _fly=fly))
-        _KERNELS[key] = (fly, batch)
-    return _KERNELS[key]
+        _KERNELS[None] = (fly, batch)
+    return _KERNELS[None]
 
 
-# ----- the parts of a loop, compiled ahead of it --------------------------------------------------
-# A loop's compile compiles (or loads) first every function it calls: the laws' and those that
-# every loop shares (plant, world, allocation, sensing). A campaign's workers compile these
-# parts as tasks of their own (one worker the shared ones, another a stack's laws, at once)
-# before the loops, so that two workers never compile the same function at the same time.
-# Each is compiled for the types the loop calls it with (its own arguments' types, and those
-# of the views it makes: a row or a slice of a C-contiguous array is C-contiguous), not run.
-
-def _row(a):
-    """The Numba type of a row of the C-contiguous array ``a`` (which may have no rows)."""
-    from numba import typeof
-
-    return typeof(a).copy(ndim=a.ndim - 1)
+def _announce_laws(stack, sensing: bool) -> None:
+    for spec in (stack.position, stack.attitude):
+        if spec is not None and hasattr(spec.tick, "overloads"):
+            announce(spec.tick, f"the law '{spec.name}'", COMPILE_TIME)
+    if sensing:
+        announce(sense, "the state estimator (sensors and EKF)", COMPILE_TIME)
 
 
-def compile_shared(p_nom, world, sens, x0, ref, log_meas, sensing: bool) -> None:
-    """Compile (or load from Numba's disk cache) the functions the loop calls besides the
-    laws' (the sensors and estimator of sensing/ only if ``sensing``), for the types of a
-    flight's arrays."""
+def call_table(stack, pos_law, att_law, sens, ref, log_pos, log_att) -> np.ndarray:
+    """The call table of a flight of ``stack`` (:func:`quadmrac.sim.step.call_table`: its
+    laws' ticks and logs compiled, or loaded, for the loop's types; the estimator if the
+    flight's Sensing is on), with one line to stderr before a compile of the laws."""
+    _announce_laws(stack, sens.icfg[I_ON] != 0)
+    return step.call_table(stack.position, stack.attitude, pos_law, att_law, ref,
+                           sens if sens.icfg[I_ON] != 0 else None, log_pos, log_att)
+
+
+# ----- the parts of a flight, compiled ahead of it -----------------------------------------------
+# A campaign's workers compile these as tasks of their own (one worker the loop and the
+# estimator, others a stack's laws, at once) before the flights, so that two workers never
+# compile the same function at the same time. Each is compiled for the types the flight passes.
+
+def compile_shared(args, sens, sensing: bool) -> None:
+    """Compile (or load from Numba's disk cache) the flight loop for the types of its
+    arguments ``args`` (those :func:`quadmrac.sim.simulate` flies it with) and, if
+    ``sensing``, the estimator (:func:`quadmrac.sensing.sense.sense`) for ``sens``'s type."""
     from numba import typeof, types
 
-    f64, i64, vec, b1 = types.float64, types.int64, typeof(x0), types.boolean
-    w = typeof(world)
-    calls = [(world_flags, (w,)), (world_measure, (w, i64, vec, vec)),
-             (world_rotors, (w, f64, vec, vec)), (world_step, (w, f64, vec, vec, vec, vec)),
-             (allocate_into, (i64, vec, vec, typeof(p_nom), vec)),
-             (controls_from_rotor_speeds, (vec, vec, vec)), (ground_effect_factor, (f64, vec)),
-             (advance, (vec, vec, vec, f64, vec, vec, vec, typeof(np.empty((5, N_STATE))),
-                        typeof(ref), i64)),
-             # sim/step.py's actuation (each worker compiled it with its first loop: 1 s),
-             # after its callees (they are compiled first, in their own context)
-             (step.actuate, (b1, i64, b1, b1, w, f64, vec, typeof(p_nom), vec, vec, vec, vec,
-                             vec, vec, vec))]
     if sensing:
-        calls += [(sense, (typeof(sens), i64, vec, vec)),
-                  (measurement_into, (typeof(sens), _row(log_meas))),
-                  (reads_only_at_ticks, (typeof(sens), i64, i64, i64))]
-    for fn, sig in calls:
-        fn.compile(sig)
+        vec = types.float64[::1]
+        announce(sense, "the state estimator (sensors and EKF)", COMPILE_TIME)
+        sense.compile((typeof(sens), types.int64, vec, vec))
+    fly = kernels()[0]
+    announce(fly, "the flight loop (every stack's)", COMPILE_TIME)
+    fly.compile(tuple(typeof(a) for a in args))
 
 
-def compile_laws(position, attitude, pos_law, att_law, x0, ref, log_pos, log_att) -> None:
-    """Compile (or load) the tick and log functions of two LawSpecs (attitude None: none) for
-    the types of a flight's Law values and arrays."""
-    from numba import typeof
-
-    vec = typeof(x0)
-    for spec, law, row, log in ((position, pos_law, _row(ref), log_pos),
-                                (attitude, att_law, vec, log_att)):
-        if spec is None:
-            continue
-        if hasattr(spec.tick, "compile"):
-            spec.tick.compile((typeof(law), vec, row, vec))
-        if spec.log_into is not None and hasattr(spec.log_into, "compile"):
-            spec.log_into.compile((typeof(law), _row(log)))
+def compile_laws(stack, pos_law, att_law, ref, log_pos, log_att) -> None:
+    """Compile (or load) the tick and log functions of a stack's laws for the types the loop
+    calls them with (:func:`quadmrac.sim.step.call_table`)."""
+    _announce_laws(stack, False)
+    step.call_table(stack.position, stack.attitude, pos_law, att_law, ref, None, log_pos,
+                    log_att)
 
 
 # ----- one line before a long compile ----------------------------------------------------------

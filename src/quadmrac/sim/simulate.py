@@ -22,6 +22,7 @@ from ..sensing.sensors import I_ON, Sensing
 from . import loop
 from . import prepare as P
 from .flightlog import FlightLog
+from .step import N_CALLS
 
 # the preparation is public in sim.prepare; these names stay for code written against them
 _networks, _period, _robust, _world, _prepare = (P.networks, P.period, P.robust_law, P.world,
@@ -40,15 +41,26 @@ def _senses(prep: dict) -> bool:
     return prep["sensing"].icfg[I_ON] != 0
 
 
-def _fly_one(prep: dict, sensing_loop: bool = False):
+def _calls(prep: dict):
     a = prep["arrays"]
-    stack = prep["stack"]
-    fly = loop.kernels(stack.position, stack.attitude, _senses(prep) or sensing_loop)[0]
-    loop.announce(fly, f"the flight loop for {_label(stack)}", loop.COMPILE_TIME)
-    return fly(prep["pos_law"], prep["att_law"], prep["stack"].attitude is not None,
-               a["p_nom"], prep["world"], prep["sensing"], a["x0"], prep["dt"], prep["n_steps"],
-               prep["pos_every"], prep["att_every"], prep["log_every"], a["ref"],
-               *[a[n] for n in loop.LOGS])
+    return loop.call_table(prep["stack"], prep["pos_law"], prep["att_law"], prep["sensing"],
+                           a["ref"], a["log_pos"], a["log_att"])
+
+
+def _fly_args(prep: dict, calls) -> tuple:
+    """The flight loop's arguments for a prepared flight and its call table."""
+    a = prep["arrays"]
+    return (prep["pos_law"], prep["att_law"], prep["stack"].attitude is not None, a["p_nom"],
+            prep["world"], prep["sensing"], a["x0"], prep["dt"], prep["n_steps"],
+            prep["pos_every"], prep["att_every"], prep["log_every"], a["ref"],
+            *[a[n] for n in loop.LOGS], calls)
+
+
+def _fly_one(prep: dict, sensing_loop: bool = False):
+    fly = loop.kernels()[0]
+    calls = _calls(prep)
+    loop.announce(fly, "the flight loop (every stack's)", loop.COMPILE_TIME)
+    return fly(*_fly_args(prep, calls))
 
 
 def _split_log(law: LawSpec | None, values: np.ndarray, refs: tuple):
@@ -173,13 +185,13 @@ def compile_parts(scenario, controller, profile: str = "paper", laws: bool = Tru
     the sensors of sensing/ if the scenario has them or ``sensing_loop``). Nothing is flown.
     What a campaign's workers compile before the loops."""
     prep = _prepare(scenario_arg(scenario), controller, 0.05, None, profile)
-    a, stack = prep["arrays"], prep["stack"]
+    a = prep["arrays"]
     if laws:
-        loop.compile_laws(stack.position, stack.attitude, prep["pos_law"], prep["att_law"],
-                          a["x0"], a["ref"], a["log_pos"], a["log_att"])
+        loop.compile_laws(prep["stack"], prep["pos_law"], prep["att_law"], a["ref"],
+                          a["log_pos"], a["log_att"])
     if shared:
-        loop.compile_shared(a["p_nom"], prep["world"], prep["sensing"], a["x0"], a["ref"],
-                            a["log_meas"], _senses(prep) or sensing_loop)
+        loop.compile_shared(_fly_args(prep, np.zeros((N_CALLS, 2), dtype=np.int64)),
+                            prep["sensing"], _senses(prep) or sensing_loop)
 
 
 _SAME = ("dt", "n_steps", "pos_every", "att_every", "log_every")
@@ -265,8 +277,9 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
            for name in ("p_nom", "x0", "ref") + loop.LOGS}
     out = np.zeros((len(preps), 3), dtype=np.int64)
     pl, al = first["pos_law"], first["att_law"]
-    batch = loop.kernels(stack.position, stack.attitude, _senses(first) or sensing_loop)[1]
-    loop.announce(batch, f"the parallel flight loop for {_label(stack)}", loop.COMPILE_TIME)
+    batch = loop.kernels()[1]
+    calls = _calls(first)
+    loop.announce(batch, "the parallel flight loop (every stack's)", loop.COMPILE_TIME)
     wall0 = time.perf_counter()
     batch(
         pl.id, pl.output, pos["cfg"], pos["icfg"], pos["state"], pos["work"],
@@ -279,7 +292,7 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
         arr["x0"],
         first["dt"], first["n_steps"],
         first["pos_every"], first["att_every"], first["log_every"], arr["ref"],
-        *[arr[n] for n in loop.LOGS], out)
+        *[arr[n] for n in loop.LOGS], out, calls)
     wall = (time.perf_counter() - wall0) / len(preps)
     return [_finish(pr, {n: arr[n][i] for n in loop.LOGS}, int(out[i, 0]), int(out[i, 1]),
                     int(out[i, 2]), wall) for i, pr in enumerate(preps)]

@@ -5,9 +5,9 @@ and the RotorPy adapter (:mod:`quadmrac.interop.rotorpy`) call these compiled fu
 order at plant step k (t = k dt), and share :func:`world_flags`, the constants and the
 divergence reasons:
 
-1. the command (:func:`bind` makes it for one stack's ticks): the sensors' delay line takes the
-   true state; the issue-18 sensors and estimator run if the runner gave a Sensing that is on
-   (``sense``: the laws see its estimate); if a law is due, :func:`measure` gives what the
+1. :func:`command`, one for every stack: the sensors' delay line takes the true state; the
+   issue-18 sensors and estimator run if the runner gave a Sensing that is on (the laws see
+   its estimate); if a law is due, :func:`measure` gives what the
    laws see (unless the estimate is it); the position law
    ticks if due, then the attitude law, and :func:`route` hands each output to the thrust and
    moments ``u`` or the rotor speeds ``w`` by the law's declared output kind (an unknown kind
@@ -23,8 +23,8 @@ divergence reasons:
 Where the helpers of issue 18 plug in (here, for every runner):
 
 - the state estimator (sensors + EKF, :func:`quadmrac.sensing.sense.sense`) is the call of
-  ``sense`` in the command (its arguments: the Sensing, k, the true state x and the estimate
-  xm), bound by :func:`bind`; the gym kernel passes its Sensing, the RotorPy adapter none;
+  the call table's ``CALL_SENSE`` row in the command (its arguments: the Sensing, k, the true
+  state x and the estimate xm); the gym kernel passes its Sensing, the RotorPy adapter none;
 - the prioritising allocation that hands the achieved U back to the laws
   (:func:`quadmrac.control.allocation.allocate_into`, issue 18 item 3) is the call in
   :func:`allocate`.
@@ -32,9 +32,15 @@ Where the helpers of issue 18 plug in (here, for every runner):
 :func:`world_flags` tells which world steps a flight needs (static, faulty, sensing), for the
 loop (compiled) and the gym (from Python) alike.
 
+The laws' ticks and the estimator are called by address (:mod:`quadmrac.sim.calls`), through
+the call table every runner makes with :func:`call_table` and passes to the command: each is
+compiled once, on its own, and no runner holds its code (before, 2026-12-20, the command was
+made per stack with the stack's ticks bound in, and each runner generated the laws' and the
+EKF's code again: docs/design-changes.md, "One loop for every stack").
+
 Speed: these are compiled without Numba's runtime (``_nrt=False``: :func:`measure`,
-:func:`route`, :func:`allocate`, :func:`actuate`, :func:`advance`, the command :func:`bind`
-makes, and what they call: the world's and the allocation's steps, ``model.plant.kernel``),
+:func:`route`, :func:`allocate`, :func:`actuate`, :func:`advance`, :func:`command`, and what
+they call: the world's and the allocation's steps, ``model.plant.kernel``),
 and the command and :func:`actuate` are inlined into their caller by LLVM
 (``forceinline=True``). Before (2026-12-20), the flight loop wrote this sequence out, because
 calling the command and actuate (then compiled with the runtime) cost 1146-1173 ns of CPU
@@ -55,11 +61,9 @@ best of 7 per round, the old and the new loop alternated, load 3.5-5.8 on 2 core
    round, 4 rounds, beside a test run: load 3.8-3.9): 390-443 ns against 381-505, round
    ratios 0.88-1.07.
 
-A function called from a runtime-free one is compiled runtime-free too unless its own options
-say otherwise (Numba inherits the flag, ``CPUTargetOptions.finalize``), and the laws may
-allocate: :func:`bind` gives each law's tick the runtime as its own option (``_nrt=True``:
-:func:`own_flags`; a law tick compiled without it fails to compile, or, returning an array to
-a caller with the runtime, frees it twice). ``inline="always"``
+A law's tick called by address is compiled with its own options (with the runtime: a law may
+allocate), not with the command's, as a callee called by name would be (Numba inherits the
+flag, ``CPUTargetOptions.finalize``). ``inline="always"``
 (Numba's IR inlining into the loop, compiled with the runtime) was 40 % slower: it
 reference-counts the inlined arguments.
 """
@@ -74,6 +78,7 @@ from ..control.law import (CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P)
 from ..model.plant import N_STATE, kernel, rk4_step_into
 from ..sensing.sensors import I_ON
+from .calls import call_at, table
 from ..world.world import (E_FAULT, E_PAYLOAD, E_SENS, E_WIND, NONE, world_measure, world_rotors,
                            world_step)
 
@@ -137,25 +142,43 @@ def route(kind, position, cmd, u, w):
     return 0
 
 
-def _command_py(world, sensing, k, x, xm, pos_law, att_law, pos_due, att_due, ref, j, pcmd,
-                acmd, u, w, sens=None):
+# the rows of a runner's call table (sim/calls.py): the functions the command and the flight
+# loop call by address (a row of zeros: nothing to call)
+CALL_POSITION_TICK, CALL_ATTITUDE_TICK, CALL_SENSE, CALL_POSITION_LOG, CALL_ATTITUDE_LOG = range(5)
+N_CALLS = 5
+
+
+@njit(cache=True, _nrt=False, forceinline=True)
+def command(world, sensing, k, x, xm, pos_law, att_law, pos_due, att_due, ref, j, pcmd, acmd, u,
+            w, sens, calls):
+    """The command of plant step k, for every stack: the delay line, the sensors and estimator,
+    what the laws see, the laws due and routing (the module docstring's step 1). Its
+    arguments: the world, sensing, k, the true state x, the measurement xm (written), the
+    two laws, whether each is due, the reference rows ``ref`` (2-d) and the row ``j`` the
+    position law gets, the command vectors pcmd and acmd, u and w, the flight's
+    :class:`~quadmrac.sensing.sensors.Sensing` ``sens`` (or None) and the call table
+    ``calls`` (:func:`call_table`: the laws' ticks and the estimator, called by address,
+    :mod:`quadmrac.sim.calls`). When ``sens`` is on (``icfg[I_ON]``), the estimator runs at
+    every call (every plant step) and the laws get its estimate xm (the issue-12 sensors of
+    the world, if also on, override it at a law tick, as in the flight loop). Its status: 0
+    or UNKNOWN_OUTPUT."""
     if sensing:  # (an element loop: an array assignment would need the runtime)
         row = world.buf[k % world.buf.shape[0]]
         for c in range(N_STATE):
             row[c] = x[c]
     estimating = False
-    if sens is not None:  # issue 18: sensors and estimator every plant step (bind's `sense`)
+    if sens is not None:  # issue 18: sensors and estimator every plant step
         estimating = sens.icfg[I_ON] != 0
         if estimating:
-            sense(sens, k, x, xm)
+            call_at(calls, CALL_SENSE, (sens, k, x, xm))
     status = 0
     if (pos_due or att_due) and (sensing or not estimating):
         measure(world, sensing, k, x, xm)
     if pos_due:
-        position_tick(pos_law, xm, ref[j], pcmd)
+        call_at(calls, CALL_POSITION_TICK, (pos_law, xm, ref[j], pcmd))
         status = route(pos_law.output, True, pcmd, u, w)
     if att_due:
-        attitude_tick(att_law, xm, pcmd, acmd)
+        call_at(calls, CALL_ATTITUDE_TICK, (att_law, xm, pcmd, acmd))
         st = route(att_law.output, False, acmd, u, w)
         if st != 0:
             status = st
@@ -172,52 +195,48 @@ def _noop_sense(s, k, x, xhat):  # a runner without the sensors of sensing/: nev
     pass
 
 
-# the names _command_py calls, bound per stack by bind() (never flown as such)
-position_tick = attitude_tick = _noop_tick
-sense = _noop_sense
+@njit(cache=True)
+def _noop_log(law, row):
+    pass
 
 
-def own_flags(dispatcher, **flags):
-    """``dispatcher`` with ``flags`` (Numba's target options, e.g. ``_nrt=True``) as its own
-    where it has not set them: a function called from the runtime-free, inlined command is
-    otherwise compiled with the command's ``_nrt=False`` and ``forceinline=True`` (Numba
-    inherits what the callee does not set, ``CPUTargetOptions.finalize``), and a law may
-    allocate (a law tick compiled without the runtime fails to compile, or, returning an
-    array to a caller with the runtime, frees it twice). The options are the ones the
-    function would get compiled on its own (the code is the same; Numba's cache index holds
-    no options). Before (2026-12-20), the command called each law's tick and the estimator
-    through a small wrapper compiled per stack with these options: each wrapper linked, and
-    optimised and generated again, all of its callee's code (1-2.5 s of compile per stack).
-    The options are copied, not set in place: functions made by one decorator share one dict
-    of options (``model.plant.kernel``). Returns ``dispatcher``."""
-    if dispatcher is not _noop_tick and dispatcher is not _noop_sense:
-        options = {**flags, **dispatcher.targetoptions}
-        if options != dispatcher.targetoptions:  # (the compiler reads its own reference)
-            dispatcher.targetoptions = dispatcher._compiler.targetoptions = options
-    return dispatcher
+def _compiled(fn):
+    """``fn`` if it is a compiled function that does something, else None (nothing to call)."""
+    if fn is None or fn is _noop_tick or fn is _noop_sense or fn is _noop_log:
+        return None
+    return fn
 
 
-def bind(rebind, name: str, position_tick, attitude_tick, cache: bool = True,
-         sense=_noop_sense):
-    """The command for one stack: the step's command with the stack's two compiled ticks bound
-    in (``rebind``: :func:`quadmrac.sim.loop._rebind`; ``name``: the runner's cache name).
-    Its arguments: the world, sensing, k, the true state x, the measurement xm (written), the
-    two laws, whether each is due, the reference rows ``ref`` (2-d) and the row ``j`` the
-    position law gets, the command vectors pcmd and acmd, u and w, and optionally the
-    flight's :class:`~quadmrac.sensing.sensors.Sensing` ``sens``: when it is on
-    (``icfg[I_ON]``), ``sense(sens, k, x, xm)`` runs at every call (every plant step) and the
-    laws get its estimate xm (the issue-12 sensors of the world, if also on, override it at a
-    law tick, as in the flight loop). ``sense``: :func:`quadmrac.sensing.sense.sense`, or the
-    no-op default for a runner whose flights have none
-    (:func:`quadmrac.sim.loop.sensing_functions`: compile the EKF only where it is flown).
-    Its status: 0 or UNKNOWN_OUTPUT."""
-    return njit(cache=cache, _nrt=False, forceinline=True)(rebind(
-        _command_py, "_command" + name,
-        # the laws with the runtime and not inlined; the sensors and estimator runtime-free and
-        # not inlined (inlining the EKF into the loop would only lengthen the compile)
-        position_tick=own_flags(position_tick, _nrt=True, forceinline=False),
-        attitude_tick=own_flags(attitude_tick, _nrt=True, forceinline=False),
-        sense=own_flags(sense, _nrt=False, forceinline=False)))
+def call_table(position, attitude, pos_law, att_law, ref, sens=None, log_pos=None,
+               log_att=None) -> np.ndarray:
+    """The call table (N_CALLS, 2) of a runner of two LawSpecs (attitude None: none) and their
+    Law values: each law's tick compiled (or loaded from the disk cache) for the types the
+    command passes (the laws see a C-contiguous state vector, the position law a row of
+    ``ref``, the command vectors are C-contiguous), the estimator
+    (:func:`quadmrac.sensing.sense.sense`) if ``sens`` is a Sensing (not None), and the laws'
+    logs for rows of ``log_pos`` and ``log_att`` (the flight loop's) if given."""
+    from numba import typeof, types
+
+    from ..sensing.sense import sense
+
+    vec = types.float64[::1]
+
+    def row(a):
+        return typeof(a).copy(ndim=a.ndim - 1)
+
+    rows = [None] * N_CALLS
+    for i, spec, law in ((CALL_POSITION_TICK, position, pos_law),
+                         (CALL_ATTITUDE_TICK, attitude, att_law)):
+        if spec is not None and _compiled(spec.tick) is not None:
+            arg = row(ref) if i == CALL_POSITION_TICK else vec  # what the law gets as ref
+            rows[i] = (spec.tick, (typeof(law), vec, arg, vec))
+    for i, spec, law, log in ((CALL_POSITION_LOG, position, pos_law, log_pos),
+                              (CALL_ATTITUDE_LOG, attitude, att_law, log_att)):
+        if spec is not None and log is not None and _compiled(spec.log_into) is not None:
+            rows[i] = (spec.log_into, (typeof(law), row(log)))
+    if sens is not None:
+        rows[CALL_SENSE] = (sense, (typeof(sens), types.int64, vec, vec))
+    return table(rows)
 
 
 @kernel
