@@ -104,10 +104,18 @@ def warm_up(weights=None, stacks=None) -> None:
         simulate(sc, c, duration=0.1, weights=weights_for(p, weights), profile=p)
 
 
+def compile_parts(stack: tuple, laws: bool) -> None:
+    """Compile (or load) a (controller, profile) pair's laws (``laws``), or the flight loop
+    every stack flies (:func:`quadmrac.sim.simulate.compile_parts`), in this process."""
+    from ..sim.simulate import compile_parts as parts
+
+    parts("helical", stack[0], stack[1], laws=laws, shared=not laws)
+
+
 def compile_order(stacks) -> list:
-    """One (controller, profile) pair per distinct compiled loop of ``stacks`` (pairs whose
-    laws have the same tick and log functions, such as a law in both profiles, fly one loop),
-    those that take longest to compile first (the neural stacks: docs/benchmarks.md, "Compile
+    """One (controller, profile) pair per distinct pair of compiled laws of ``stacks`` (pairs
+    whose laws have the same tick and log functions, such as a law in both profiles, compile
+    them once), those that take longest to compile first (the neural stacks: docs/benchmarks.md, "Compile
     time per stack"), so that a pool of workers compiling one each ends together."""
     from ..control.stacks import get_stack
     from ..sim.loop import law_functions
@@ -197,9 +205,13 @@ def run_matrix(scenarios=SCENARIOS, controllers=CONTROLLERS, duration=None, weig
                 progress(1)
     else:
         with _pool(jobs) as pool:
-            # each stack's loop compiled once, the stacks spread over the workers (the others
-            # load it from Numba's disk cache), the slowest to compile first
-            for f in [pool.submit(warm_up, weights, [s]) for s in compile_order(stacks)]:
+            # the flight loop (one for every stack) compiled once, on one worker, while the
+            # others compile the stacks' laws, the slowest first (each once: the flights load
+            # them from Numba's disk cache)
+            order = compile_order(stacks)
+            parts = [pool.submit(compile_parts, order[0], False)]
+            parts += [pool.submit(compile_parts, s, True) for s in order]
+            for f in parts:
                 f.result()
             futures = [pool.submit(_fly_one, job) for job in todo]
             for f in futures:
