@@ -97,3 +97,19 @@ def test_one_flight_loop_flies_every_stack_with_and_without_sensors():
             assert log.diverged_reason == "" and log.state.shape[0] > 10
     assert loop.kernels() is loop.kernels("any stack", None, False)
     assert len(fly.overloads) == 1  # one compiled loop for three stacks, sensed or not
+
+
+def test_a_call_table_is_made_once_per_function_and_argument_kind():
+    from types import SimpleNamespace
+
+    from quadmrac.sim.step import CALL_POSITION_TICK, call_table
+
+    law, x, ref, out = _args()
+    spec = SimpleNamespace(tick=_tick, log_into=None)
+    a = call_table(spec, None, law, law, ref)
+    assert call_table(spec, None, law, law, ref.copy()) is a  # the same kinds: reused
+    view = np.arange(24.0).reshape(3, 8)[:, ::2]  # rows of another layout: another type
+    b = call_table(spec, None, law, law, view)
+    assert b is not a and b[CALL_POSITION_TICK, 1] != a[CALL_POSITION_TICK, 1]
+    assert b[CALL_POSITION_TICK, 1] == digest((typeof(law), types.float64[::1],
+                                               typeof(view).copy(ndim=1), types.float64[::1]))

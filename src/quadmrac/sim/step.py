@@ -214,7 +214,35 @@ def call_table(position, attitude, pos_law, att_law, ref, sens=None, log_pos=Non
     command passes (the laws see a C-contiguous state vector, the position law a row of
     ``ref``, the command vectors are C-contiguous), the estimator
     (:func:`quadmrac.sensing.sense.sense`) if ``sens`` is a Sensing (not None), and the laws'
-    logs for rows of ``log_pos`` and ``log_att`` (the flight loop's) if given."""
+    logs for rows of ``log_pos`` and ``log_att`` (the flight loop's) if given. Made once per
+    combination of functions and argument kinds (dtype, shape, layout, flags of every array:
+    what their Numba types depend on), then reused (not to be written into)."""
+    fns = tuple(None if s is None else (s.tick, s.log_into) for s in (position, attitude))
+    key = (fns, _kinds(pos_law), _kinds(att_law), _kinds(ref), _kinds(sens), _kinds(log_pos),
+           _kinds(log_att))
+    out = _TABLES.get(key)
+    if out is None:
+        out = _TABLES[key] = _call_table(position, attitude, pos_law, att_law, ref, sens,
+                                         log_pos, log_att)
+    return out
+
+
+_TABLES: dict = {}
+
+
+def _kinds(v):
+    """What the Numba type of ``v`` (an array, a NamedTuple of arrays and ints, or None)
+    depends on, hashable."""
+    if isinstance(v, np.ndarray):
+        f = v.flags
+        return (v.dtype.str, v.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    if isinstance(v, tuple):
+        return (type(v),) + tuple(_kinds(a) if isinstance(a, np.ndarray) else type(a)
+                                  for a in v)
+    return type(v)
+
+
+def _call_table(position, attitude, pos_law, att_law, ref, sens, log_pos, log_att):
     from numba import typeof, types
 
     from ..sensing.sense import sense
