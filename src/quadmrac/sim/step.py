@@ -71,12 +71,14 @@ reference-counts the inlined arguments.
 from __future__ import annotations
 
 import numpy as np
+from numba import typeof, types
 
 from ..numba_cache import njit
 from ..control.allocation import allocate_into
 from ..control.law import (CMD_UACH, CMD_WIDTH, OUT_ATTITUDE, OUT_MOMENTS,
                            OUT_MOMENTS_PRIORITISED, OUT_ROTORS, REF_P)
 from ..model.plant import N_STATE, kernel, rk4_step_into
+from ..sensing.sense import sense
 from ..sensing.sensors import I_ON
 from .calls import call_at, table
 from ..world.world import (E_FAULT, E_PAYLOAD, E_SENS, E_WIND, NONE, world_measure, world_rotors,
@@ -243,10 +245,6 @@ def _kinds(v):
 
 
 def _call_table(position, attitude, pos_law, att_law, ref, sens, log_pos, log_att):
-    from numba import typeof, types
-
-    from ..sensing.sense import sense
-
     vec = types.float64[::1]
 
     def row(a):
