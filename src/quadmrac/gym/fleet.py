@@ -11,6 +11,7 @@ single envs seeded alike. The constants below are the documented scaling, bounds
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numba
@@ -207,7 +208,8 @@ class Fleet:
         self.sensor_seeds = np.zeros(self.n, dtype=np.uint64)
         self.rew = np.zeros(self.n)
         self.status = self.ks[:, 2]  # a view: the kernel writes it
-        self._calls = None  # the kernels' call table (_call_table)
+        self._calls = None  # the kernels' call table (_call_table), and the process it is for
+        self._calls_pid = None
 
     # ----- reset, in Python ---------------------------------------------------------------
     def _laws(self, x0):
@@ -269,7 +271,7 @@ class Fleet:
         """The kernels' call table (sim.step.call_table): the inner stack's ticks and the
         estimator for the types the kernel passes (vehicle 0's rows; made once, into
         ``icfg``)."""
-        if self._calls is None:
+        if self._calls is None or self._calls_pid != os.getpid():  # (addresses: this process')
             st, lw, ic = self.stack, self.laws, self.icfg
             sens = Sensing(*(f[0] for f in self.sens)) if self.sensing else None
             if st is None:
@@ -281,6 +283,7 @@ class Fleet:
                 self._calls = call_table(st.position, st.attitude, *laws,
                                          np.zeros((1, 15)), sens)
             self.icfg[K.I_CALLS:K.N_ICFG] = self._calls.ravel()
+            self._calls_pid = os.getpid()
         return self._calls
 
     def run(self, active: np.ndarray, threads: int = 0) -> None:

@@ -27,6 +27,7 @@ imports it on that use only.
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Mapping
 
@@ -321,10 +322,16 @@ class QuadmracController:
             self.attitude_law = att.build(self.params, self.attitude_period, x.copy(),
                                           self.networks)
         self._att_or_none = self.attitude_law or L.make_law(-1, self.position_law.output, (), ())
-        self._calls = step.call_table(pos, att, self.position_law, self._att_or_none,
-                                      np.zeros((1, L.REF_WIDTH)))
+        self._call_table()
         self._t0 = self._t_last = t
         loop.announce(self._controller, f"the RotorPy controller for '{self.stack.name}'")
+
+    def _call_table(self) -> None:
+        """The laws' call table (sim.step.call_table), for this process."""
+        self._calls = step.call_table(self.stack.position, self.stack.attitude,
+                                      self.position_law, self._att_or_none,
+                                      np.zeros((1, L.REF_WIDTH)))
+        self._calls_pid = os.getpid()
 
     def _due(self, t: float, period: float, last: int, what: str) -> tuple[bool, int]:
         k = math.floor((t - self._t0) / period + 1e-6)
@@ -349,6 +356,8 @@ class QuadmracController:
             att_due, k = self._due(t, self.attitude_period, self._k_att, "attitude")
             if att_due:
                 self._k_att = k
+        if self._calls_pid != os.getpid():  # the call table's addresses are this process'
+            self._call_table()
         if pos_due or att_due:  # the loop's command and allocation (sim.step; achieved U into pcmd)
             status = self._controller(self._world, self.position_law, self._att_or_none,
                                       pos_due, att_due, self._last, x, self._xm, self._ref,
