@@ -1,12 +1,14 @@
 """Cold and warm compile time of the flight loop, per stack (issue 19 item 1).
 
-Every stack flies a loop compiled for its own two laws (``quadmrac.sim.loop.kernels``), cached
-on disk. For each stack this runs two subprocesses on one fresh, empty ``NUMBA_CACHE_DIR``:
+One loop flies every stack (``quadmrac.sim.loop.kernels``), calling the stack's laws by
+address; the loop and each law are cached on disk. For each stack this runs two subprocesses
+on one fresh, empty ``NUMBA_CACHE_DIR`` (so each cold figure includes the loop's compile):
 
 - ``cold``: a new user's first flight: nothing compiled anywhere (the plant, the world, the
   laws and the loop all compile): the time of the first ``simulate(sc, stack, duration=1)``
   (compile + a 1 s flight), and of a second one in the same process (the flight alone);
-- ``warm``: the next process: the first ``simulate`` loads the loop from the disk cache.
+- ``warm``: the next process: the first ``simulate`` loads the loop and the laws from the disk
+  cache.
 
 Also reported: ``import quadmrac`` and whether the cold child printed the one-line compile
 notice to stderr. The flights are on ``--scenario`` (helical).

@@ -274,6 +274,7 @@ class Fleet:
         if self._calls is None or self._calls_pid != os.getpid():  # (addresses: this process')
             st, lw, ic = self.stack, self.laws, self.icfg
             sens = Sensing(*(f[0] for f in self.sens)) if self.sensing else None
+            loop.announce_laws(st, self.sensing)
             if st is None:
                 self._calls = call_table(None, None, None, None, None, sens)
             else:
@@ -297,11 +298,8 @@ class Fleet:
                 lw["pos_icfg"], lw["pos_state"], lw["pos_work"], lw["att_cfg"], lw["att_icfg"],
                 lw["att_state"], lw["att_work"], self.xs, self.mem, self.work, self.ks,
                 self.actions, active, self.sens, self.obs2, self.rew)
-        st = self.stack
         serial, parallel = K.kernels(sensing=self.sensing)
-        what = f"the Gymnasium step for '{st.name}'" + (f" ({st.profile})" if st.profile else "") \
-            if st is not None else f"the Gymnasium step ('{self.action}' actions)"
-        what += " with sensors" if self.sensing else ""
+        what = "the Gymnasium step (every stack's" + (", with sensors)" if self.sensing else ")")
         if threads == 0:
             loop.announce(serial, what)
             serial(*args)

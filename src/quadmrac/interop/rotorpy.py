@@ -324,10 +324,11 @@ class QuadmracController:
         self._att_or_none = self.attitude_law or L.make_law(-1, self.position_law.output, (), ())
         self._call_table()
         self._t0 = self._t_last = t
-        loop.announce(self._controller, f"the RotorPy controller for '{self.stack.name}'")
+        loop.announce(self._controller, "the RotorPy controller (every stack's)", loop.LOOP_TIME)
 
     def _call_table(self) -> None:
         """The laws' call table (sim.step.call_table), for this process."""
+        loop.announce_laws(self.stack, False)
         self._calls = step.call_table(self.stack.position, self.stack.attitude,
                                       self.position_law, self._att_or_none,
                                       np.zeros((1, L.REF_WIDTH)))

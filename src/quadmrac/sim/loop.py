@@ -320,19 +320,21 @@ def kernels(position=None, attitude=None, sensing: bool = True):
     return _KERNELS[None]
 
 
-def _announce_laws(stack, sensing: bool) -> None:
-    for spec in (stack.position, stack.attitude):
+def announce_laws(stack, sensing: bool) -> None:
+    """One line to stderr before each compile the call table of a flight of ``stack`` will
+    make (its laws' ticks, if ``stack`` is not None; the estimator if ``sensing``)."""
+    for spec in (() if stack is None else (stack.position, stack.attitude)):
         if spec is not None and hasattr(spec.tick, "overloads"):
-            announce(spec.tick, f"the law '{spec.name}'", COMPILE_TIME)
+            announce(spec.tick, f"the law '{spec.name}'", LAW_TIME)
     if sensing:
-        announce(sense, "the state estimator (sensors and EKF)", COMPILE_TIME)
+        announce(sense, "the state estimator (sensors and EKF)", SENSE_TIME)
 
 
 def call_table(stack, pos_law, att_law, sens, ref, log_pos, log_att) -> np.ndarray:
     """The call table of a flight of ``stack`` (:func:`quadmrac.sim.step.call_table`: its
     laws' ticks and logs compiled, or loaded, for the loop's types; the estimator if the
     flight's Sensing is on), with one line to stderr before a compile of the laws."""
-    _announce_laws(stack, sens.icfg[I_ON] != 0)
+    announce_laws(stack, sens.icfg[I_ON] != 0)
     return step.call_table(stack.position, stack.attitude, pos_law, att_law, ref,
                            sens if sens.icfg[I_ON] != 0 else None, log_pos, log_att)
 
@@ -350,24 +352,27 @@ def compile_shared(args, sens, sensing: bool) -> None:
 
     if sensing:
         vec = types.float64[::1]
-        announce(sense, "the state estimator (sensors and EKF)", COMPILE_TIME)
+        announce(sense, "the state estimator (sensors and EKF)", SENSE_TIME)
         sense.compile((typeof(sens), types.int64, vec, vec))
     fly = kernels()[0]
-    announce(fly, "the flight loop (every stack's)", COMPILE_TIME)
+    announce(fly, "the flight loop (every stack's)", LOOP_TIME)
     fly.compile(tuple(typeof(a) for a in args))
 
 
 def compile_laws(stack, pos_law, att_law, ref, log_pos, log_att) -> None:
     """Compile (or load) the tick and log functions of a stack's laws for the types the loop
     calls them with (:func:`quadmrac.sim.step.call_table`)."""
-    _announce_laws(stack, False)
+    announce_laws(stack, False)
     step.call_table(stack.position, stack.attitude, pos_law, att_law, ref, None, log_pos,
                     log_att)
 
 
 # ----- one line before a long compile ----------------------------------------------------------
 _ANNOUNCED: set = set()
-COMPILE_TIME = "about 10-30 s"  # cold, per stack: benchmarks/compile_time.py, docs/benchmarks.md
+# cold, on the 2-core machine of docs/benchmarks.md ("Compile time per stack"): a first flight
+# of a stack (the loop and its laws), the loop, one law, the estimator
+COMPILE_TIME, LOOP_TIME, LAW_TIME, SENSE_TIME = ("about 10-30 s", "about 10-15 s",
+                                                 "about 1-20 s", "about 20 s")
 
 
 def is_compiled(dispatcher) -> bool:

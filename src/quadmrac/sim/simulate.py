@@ -59,7 +59,7 @@ def _fly_args(prep: dict, calls) -> tuple:
 def _fly_one(prep: dict, sensing_loop: bool = False):
     fly = loop.kernels()[0]
     calls = _calls(prep)
-    loop.announce(fly, "the flight loop (every stack's)", loop.COMPILE_TIME)
+    loop.announce(fly, "the flight loop (every stack's)", loop.LOOP_TIME)
     return fly(*_fly_args(prep, calls))
 
 
@@ -279,7 +279,7 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
     pl, al = first["pos_law"], first["att_law"]
     batch = loop.kernels()[1]
     calls = _calls(first)
-    loop.announce(batch, "the parallel flight loop (every stack's)", loop.COMPILE_TIME)
+    loop.announce(batch, "the parallel flight loop (every stack's)", loop.LOOP_TIME)
     wall0 = time.perf_counter()
     batch(
         pl.id, pl.output, pos["cfg"], pos["icfg"], pos["state"], pos["work"],
