@@ -1,8 +1,9 @@
-"""Flights without sensors flown through the loop compiled with the sensors of sensing/ (what a
-campaign or bench whose flights of a stack include sensed ones does, so that a cold run
-compiles one loop per stack) give their own loop's logs bit for bit: the estimator is off
-(``Sensing.icfg[I_ON] == 0``), the same arithmetic runs on the same numbers. And the
-campaign's choice: a stack flies the sensing loop if any of its flights has sensors.
+"""Flights without sensors flown as a campaign or bench whose flights of a stack include sensed
+ones flies them (``sensing_loop``: before 2026-12-20 a loop compiled with the sensors of
+sensing/; now the one loop of every flight, the estimator's row of the call table empty) give
+``simulate``'s logs bit for bit: the estimator is off (``Sensing.icfg[I_ON] == 0``), the same
+arithmetic runs on the same numbers. And the campaign's choice: a stack's compile task
+compiles the estimator if any of its flights has sensors.
 """
 
 from __future__ import annotations

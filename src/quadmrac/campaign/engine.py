@@ -133,10 +133,9 @@ def senses(scenario) -> bool:
 
 
 def sensing_loops(tasks) -> dict:
-    """{(stack, profile): whether its flights fly the loop with the sensors of sensing/}: yes
-    if any of the tasks' flights of that stack has them. The flights without sensors then fly
-    that loop too (bit-identical logs: tests/sim/test_sensing_loop.py), so a campaign or bench
-    with both kinds compiles one loop per stack, not two (``quick``: 5 instead of 10)."""
+    """{(stack, profile): whether any of the tasks' flights of that stack has the sensors of
+    sensing/} (then the stack's compile task compiles the estimator too; one loop flies every
+    flight, with or without them: tests/sim/test_sensing_loop.py)."""
     out: dict = {}
     for *_, (name, profile, scenario) in tasks:
         out[(name, profile)] = out.get((name, profile), False) or senses(scenario)

@@ -39,9 +39,9 @@ what its last command became (pseudo-control hedging, anti-windup); it never wri
 slots. A caller with a shorter command vector (``out.shape[0] < CMD_WIDTH``)
 hands no achieved U back: laws check the width.
 
-The loop sees :class:`Law` values only: each stack's loop is compiled with its two laws' own
-tick and log functions bound in (:func:`quadmrac.sim.loop.kernels`); ``docs/laws.md`` has the
-recipe of a new law.
+The loop sees :class:`Law` values only: one loop flies every stack and calls its two laws'
+own tick and log functions by address (:func:`quadmrac.sim.loop.call_table`); ``docs/laws.md``
+has the recipe of a new law.
 """
 
 from __future__ import annotations

@@ -8,9 +8,9 @@ A stack is a position-level law and, when that law outputs a thrust and a desire
     tuned: the prioritising one, control/allocation.py)
 
 Each law is a module behind the contract of :mod:`quadmrac.control.law`. There is no
-dispatcher: every stack (from this table or a user's own, see ``docs/laws.md``) flies through a
-loop compiled for its two laws' own tick and log functions (:func:`quadmrac.sim.loop.kernels`),
-so a new law needs no edit here beyond its table line.
+dispatcher: every stack (from this table or a user's own, see ``docs/laws.md``) flies through
+the one loop, which calls its two laws' own tick and log functions by address
+(:func:`quadmrac.sim.loop.call_table`), so a new law needs no edit here beyond its table line.
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ class Stack:
 
 
 def _check_compiled(stack: str, law: LawSpec) -> None:
-    """The loop binds a law's tick and log_into in: both must be Numba-compiled (@njit)."""
+    """The runners call a law's tick and log_into by address: both must be Numba-compiled
+    (@njit)."""
     from numba.core.dispatcher import Dispatcher
 
     for what, fn in (("tick", law.tick), ("log_into", law.log_into)):

@@ -152,14 +152,12 @@ def simulate_each(scenarios, controller, duration: float | None = None, weights=
                   profile: str = "paper", sensing_loop: bool = False) -> list[FlightLog]:
     """Fly many scenarios one after the other in this thread, through the single-flight loop
     of :func:`simulate` (what a campaign worker does: the workers are the parallelism, one
-    process per core, and a cold run compiles one loop per stack, not also the parallel
+    process per core, and a cold run compiles the single-flight loop, not also the parallel
     one). Arguments and logs as for :func:`simulate_batch`, but any scenarios (each
     prepared, flown and logged in turn).
 
-    ``sensing_loop``: fly through the loop compiled with the sensors and estimator of
-    sensing/ even the flights without them (their logs are bit-identical to their own
-    loop's: tests/sim/test_sensing_loop.py), so that a campaign of flights with and without
-    sensors compiles one loop per stack instead of two."""
+    ``sensing_loop``: kept for callers of the per-stack loops of before (one loop now flies
+    every flight, with or without sensors: it changes nothing)."""
     from ..world.scenario import Scenario
 
     if isinstance(scenarios, (str, os.PathLike, Scenario)) or not hasattr(scenarios, "__len__"):
