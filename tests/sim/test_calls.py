@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from numba import njit, typeof, types
 
-from quadmrac import simulate
+from quadmrac import QuadrotorParams, load_scenario, simulate
 from quadmrac.control.law import make_law
 from quadmrac.sim import loop
-from quadmrac.sim.calls import CallTableError, address, call_at, digest, table
+from quadmrac.sim.calls import CallTableError, address, call_at, call_if_any, digest, table
 
 
 @njit(cache=False)
@@ -48,9 +48,6 @@ def test_a_call_by_address_is_the_direct_call():
     _caller(calls, 1, law, x, ref, out, 5)  # rows 0, 1, 2, 0, 1 of ref; the last: row 1
     assert out.tolist() == [1.0 * 1 + 4, 2.0 * 2 + 5, 3.0 * 3 + 6, 4.0 * 4 + 7]
     assert law.state[0] == 5.0  # the callee's writes stay
-    out[:] = -1.0
-    _caller(calls, 0, law, x, ref, out, 3)  # a row of zeros: nothing called
-    assert out.tolist() == [-1.0] * 4 and law.state[0] == 5.0
 
 
 def test_the_callees_exception_reaches_the_caller():
@@ -113,3 +110,76 @@ def test_a_call_table_is_made_once_per_function_and_argument_kind():
     assert b is not a and b[CALL_POSITION_TICK, 1] != a[CALL_POSITION_TICK, 1]
     assert b[CALL_POSITION_TICK, 1] == digest((typeof(law), types.float64[::1],
                                                typeof(view).copy(ndim=1), types.float64[::1]))
+
+
+@njit(cache=False, _nrt=False)
+def _caller_optional(calls, row, law, x, ref, out):
+    call_if_any(calls, row, (law, x, ref[0], out))
+
+
+def test_an_empty_row_raises_where_a_call_is_required_and_calls_nothing_for_a_log():
+    law, x, ref, out = _args()
+    calls = np.zeros((2, 2), dtype=np.int64)
+    with pytest.raises(CallTableError, match="empty call table row"):
+        _caller(calls, 0, law, x, ref, out, 1)
+    _caller_optional(calls, 1, law, x, ref, out)
+    assert out.tolist() == [0.0] * 4
+    with pytest.raises(CallTableError, match="no row"):  # a table of another width
+        _caller(np.zeros((4, 3), dtype=np.int64), 0, law, x, ref, out, 1)
+    flat = table([(_tick, _sig(law, x, ref, out))]).ravel()  # the gym's flat form
+    _caller(np.ascontiguousarray(flat), 0, law, x, ref, out, 1)
+    assert out.tolist() == [1.0 + 0, 4.0 + 1, 9.0 + 2, 16.0 + 3]
+
+
+def test_a_shipped_law_loaded_from_the_disk_cache_has_an_address():
+    from quadmrac.control import lqr
+
+    law = lqr.POSITION.build(QuadrotorParams(), 0.01, np.zeros(13), None)
+    sig = (typeof(law), types.float64[::1], types.float64[::1], types.float64[::1])
+    addr, dig = address(lqr.POSITION.tick, sig)
+    assert addr > 0 and dig == digest(sig)
+
+
+def test_a_batch_flies_a_law_with_read_only_arrays_as_one_flight(monkeypatch):
+    """The batch's call table is made for what the batch passes (its stacked, writable
+    copies), not for the first flight's own arrays (here a read-only cfg)."""
+    from quadmrac import simulate_batch
+    from quadmrac.sim import simulate as S
+
+    prepare = S._prepare
+
+    def read_only(*a, **k):
+        prep = prepare(*a, **k)
+        prep["pos_law"].cfg.flags.writeable = False
+        return prep
+
+    monkeypatch.setattr(S, "_prepare", read_only)
+    sc = load_scenario("helical")
+    one = simulate(sc, "lqr", duration=0.5, profile="tuned")
+    many = simulate_batch([sc, sc], "lqr", duration=0.5, profile="tuned")
+    assert np.array_equal(one.state, many[0].state) and np.array_equal(one.state, many[1].state)
+
+
+def test_a_runner_remakes_its_call_table_for_another_process(monkeypatch):
+    """A Gymnasium env keeps its call table (the addresses in its integer configuration); in
+    another process (another TOKEN: a pickled env unpickled elsewhere) it makes it again
+    before its next step, and flies on as the env that never moved."""
+    pytest.importorskip("gymnasium")
+    from quadmrac.gym import QuadmracTrackEnv
+    from quadmrac.gym import kernels as K
+    from quadmrac.sim import calls
+
+    sc = load_scenario("helical").with_(duration=1.0)
+    moved, stayed = (QuadmracTrackEnv(sc, inner="lqr", init_noise=0.0) for _ in range(2))
+    for env in (moved, stayed):
+        env.reset(seed=0)
+        env.step(np.zeros(3))
+    good = moved.fleet.icfg[K.I_CALLS:K.N_ICFG].copy()
+    assert good[0] > 0 and good[1] > 0  # the position tick's address and digest
+    monkeypatch.setattr(calls, "TOKEN", "another process")
+    moved.fleet.icfg[K.I_CALLS:K.N_ICFG] = 12345  # what the old process's addresses are here
+    for _ in range(5):
+        moved.step(np.zeros(3))
+        stayed.step(np.zeros(3))
+    assert np.array_equal(moved.fleet.icfg[K.I_CALLS:K.N_ICFG], good)
+    assert np.array_equal(moved.state, stayed.state)

@@ -50,8 +50,8 @@ def fly_batch(base, controller: str, profile: str, flights: list[FlightSpec],
     """Fly ``flights`` (one controller, one duration; :func:`.engine.fly_flights`); one row
     each.
 
-    Pure: the rows depend on the arguments only (not on ``numba_threads`` and
-    ``sensing_loop``, which pick the compiled loop), so a task run twice gives the same
+    Pure: the rows depend on the arguments only (not on ``numba_threads``, which picks the
+    single-flight or the batch loop, and ``sensing_loop``), so a task run twice gives the same
     rows."""
     from ..analysis.experiments import _flatten
     from ..analysis.metrics import flight_metrics

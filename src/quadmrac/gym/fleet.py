@@ -11,7 +11,6 @@ single envs seeded alike. The constants below are the documented scaling, bounds
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numba
@@ -25,6 +24,7 @@ from ..control.stacks import PROFILES, UnknownControllerError, get_stack
 from ..model.plant import N_STATE, ground_effect_factor
 from ..model.quaternion import from_euler, product
 from ..sim import loop
+from ..sim import calls
 from ..sim.step import call_table, world_flags
 from ..sim.prepare import networks as _networks
 from ..sim.prepare import period as _period
@@ -209,7 +209,7 @@ class Fleet:
         self.rew = np.zeros(self.n)
         self.status = self.ks[:, 2]  # a view: the kernel writes it
         self._calls = None  # the kernels' call table (_call_table), and the process it is for
-        self._calls_pid = None
+        self._calls_token = None
 
     # ----- reset, in Python ---------------------------------------------------------------
     def _laws(self, x0):
@@ -271,7 +271,7 @@ class Fleet:
         """The kernels' call table (sim.step.call_table): the inner stack's ticks and the
         estimator for the types the kernel passes (vehicle 0's rows; made once, into
         ``icfg``)."""
-        if self._calls is None or self._calls_pid != os.getpid():  # (addresses: this process')
+        if self._calls is None or self._calls_token != calls.TOKEN:  # (this process' addresses)
             st, lw, ic = self.stack, self.laws, self.icfg
             sens = Sensing(*(f[0] for f in self.sens)) if self.sensing else None
             loop.announce_laws(st, self.sensing)
@@ -284,7 +284,7 @@ class Fleet:
                 self._calls = call_table(st.position, st.attitude, *laws,
                                          np.zeros((1, 15)), sens)
             self.icfg[K.I_CALLS:K.N_ICFG] = self._calls.ravel()
-            self._calls_pid = os.getpid()
+            self._calls_token = calls.TOKEN
         return self._calls
 
     def run(self, active: np.ndarray, threads: int = 0) -> None:

@@ -263,7 +263,7 @@ def _vehicle_py(i, icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w
 
 # Two functions, not one compiled twice: Numba's disk cache keys a function by its name and
 # line, so a serial and a parallel compilation of one function would load each other's code.
-# Both are compiled per inner stack (kernels()), as the flight loop is.
+# Both are compiled once for every inner stack (kernels(): one pair per sensing flag).
 # The parallel one is also the faster per vehicle (about 3x, even on one thread): Numba marks
 # a parallel loop's arrays noalias, so LLVM keeps the parameters in registers across RK4.
 def _serial_py(icfg, cfg, p_nom, ref_pos, ref_env, w_p0, w_sched, w_table, w_now, w_wind,

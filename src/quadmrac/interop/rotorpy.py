@@ -27,7 +27,6 @@ imports it on that use only.
 from __future__ import annotations
 
 import math
-import os
 import re
 from collections.abc import Mapping
 
@@ -39,7 +38,7 @@ from ..control import se3
 from ..control.stacks import Stack, get_stack
 from ..model.params import RPM_TO_RAD_S, ParameterError, QuadrotorParams
 from ..model.plant import N_STATE
-from ..sim import loop, step
+from ..sim import calls, loop, step
 from ..sim.step import DIVERGENCE_REASONS, allocate, command
 from ..world.world import make_world
 
@@ -332,7 +331,7 @@ class QuadmracController:
         self._calls = step.call_table(self.stack.position, self.stack.attitude,
                                       self.position_law, self._att_or_none,
                                       np.zeros((1, L.REF_WIDTH)))
-        self._calls_pid = os.getpid()
+        self._calls_token = calls.TOKEN
 
     def _due(self, t: float, period: float, last: int, what: str) -> tuple[bool, int]:
         k = math.floor((t - self._t0) / period + 1e-6)
@@ -357,7 +356,7 @@ class QuadmracController:
             att_due, k = self._due(t, self.attitude_period, self._k_att, "attitude")
             if att_due:
                 self._k_att = k
-        if self._calls_pid != os.getpid():  # the call table's addresses are this process'
+        if self._calls_token != calls.TOKEN:  # the call table's addresses are this process'
             self._call_table()
         if pos_due or att_due:  # the loop's command and allocation (sim.step; achieved U into pcmd)
             status = self._controller(self._world, self.position_law, self._att_or_none,

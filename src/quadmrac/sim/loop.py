@@ -49,7 +49,7 @@ from ..sensing.sense import measurement_into, reads_only_at_ticks, sense
 from ..sensing.sensors import I_ON, Sensing
 from ..world.world import World
 from . import step
-from .calls import call_at
+from .calls import call_if_any
 from .step import (CALL_ATTITUDE_LOG, CALL_POSITION_LOG, CRASH_SPEED, DIVERGENCE_REASONS,
                    RUNAWAY_DISTANCE, _noop_log, _noop_tick, actuate, advance, command,
                    world_flags)
@@ -122,9 +122,9 @@ def _fly_py(pos_law, att_law, has_att, p_nom, world, sens, x0, dt, n_steps, pos_
             i = n_log
             for c in range(N_STATE):
                 log_x[i, c] = x[c]
-            call_at(calls, CALL_POSITION_LOG, (pos_law, log_pos[i]))
+            call_if_any(calls, CALL_POSITION_LOG, (pos_law, log_pos[i]))
             if has_att:
-                call_at(calls, CALL_ATTITUDE_LOG, (att_law, log_att[i]))
+                call_if_any(calls, CALL_ATTITUDE_LOG, (att_law, log_att[i]))
             for c in range(4):  # NaN for a law with no desired attitude (moments, rotors)
                 log_qd[i, c] = pcmd[CMD_QD + c] if gives_qd else np.nan
             controls_from_rotor_speeds(wr, p, uapp)

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from ..control.law import LawSpec
+from ..control.law import Law, LawSpec
 from ..control.stacks import Stack, get_stack
 from ..sensing.sensors import I_ON, Sensing
 from . import loop
@@ -276,7 +276,12 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
     out = np.zeros((len(preps), 3), dtype=np.int64)
     pl, al = first["pos_law"], first["att_law"]
     batch = loop.kernels()[1]
-    calls = _calls(first)
+    # the call table for what the batch passes: vehicle 0's rows of the stacked copies (their
+    # flags may differ from the first flight's own arrays: a read-only cfg is stacked writable)
+    calls = loop.call_table(
+        stack, Law(pl.id, pl.output, *(pos[f][0] for f in ("cfg", "icfg", "state", "work"))),
+        Law(al.id, al.output, *(att[f][0] for f in ("cfg", "icfg", "state", "work"))),
+        Sensing(*(a[0] for a in sens)), arr["ref"][0], arr["log_pos"][0], arr["log_att"][0])
     loop.announce(batch, "the parallel flight loop (every stack's)", loop.LOOP_TIME)
     wall0 = time.perf_counter()
     batch(

@@ -218,15 +218,18 @@ def call_table(position, attitude, pos_law, att_law, ref, sens=None, log_pos=Non
     (:func:`quadmrac.sensing.sense.sense`) if ``sens`` is a Sensing (not None), and the laws'
     logs for rows of ``log_pos`` and ``log_att`` (the flight loop's) if given. Made once per
     combination of functions and argument kinds (dtype, shape, layout, flags of every array:
-    what their Numba types depend on), then reused (not to be written into)."""
+    what their Numba types depend on), then reused (not to be written into) while each of its
+    functions still has the same code for those types (a recompiled function: a new table)."""
     fns = tuple(None if s is None else (s.tick, s.log_into) for s in (position, attitude))
     key = (fns, _kinds(pos_law), _kinds(att_law), _kinds(ref), _kinds(sens), _kinds(log_pos),
            _kinds(log_att))
-    out = _TABLES.get(key)
-    if out is None:
-        out = _TABLES[key] = _call_table(position, attitude, pos_law, att_law, ref, sens,
-                                         log_pos, log_att)
-    return out
+    hit = _TABLES.get(key)
+    if hit is None or any(fn.overloads.get(sig) is not cres for fn, sig, cres in hit[1]):
+        rows = _rows(position, attitude, pos_law, att_law, ref, sens, log_pos, log_att)
+        out = table(rows)  # (compiles what is not compiled)
+        hit = _TABLES[key] = (out, [(fn, tuple(sig), fn.overloads[tuple(sig)])
+                                    for fn, sig in filter(None, rows)])
+    return hit[0]
 
 
 _TABLES: dict = {}
@@ -244,7 +247,8 @@ def _kinds(v):
     return type(v)
 
 
-def _call_table(position, attitude, pos_law, att_law, ref, sens, log_pos, log_att):
+def _rows(position, attitude, pos_law, att_law, ref, sens, log_pos, log_att) -> list:
+    """The (function, argument types) of each row of the call table (None: nothing to call)."""
     vec = types.float64[::1]
 
     def row(a):
@@ -262,7 +266,7 @@ def _call_table(position, attitude, pos_law, att_law, ref, sens, log_pos, log_at
             rows[i] = (spec.log_into, (typeof(law), row(log)))
     if sens is not None:
         rows[CALL_SENSE] = (sense, (typeof(sens), types.int64, vec, vec))
-    return table(rows)
+    return rows
 
 
 @kernel
