@@ -166,7 +166,7 @@ def test_each_loop_compiles_once_whatever_the_workers(tmp_path):
         errs.append(p.stderr)
     cold, warm = errs
     assert cold.count("compiling the flight loop") == 1, cold
-    assert cold.count("compiling the law 'lqr'") == 1, cold
+    assert cold.count("the laws 'lqr', 'lqr-att'") == 1, cold
     assert ("quadmrac: compiling the flights of 1 stack (lqr; without sensors) on 2 workers, "
             "first time only") in cold.splitlines()[0]
     assert "compiling" not in warm, warm

@@ -274,7 +274,7 @@ class Fleet:
         if self._calls is None or self._calls_token != calls.TOKEN:  # (this process' addresses)
             st, lw, ic = self.stack, self.laws, self.icfg
             sens = Sensing(*(f[0] for f in self.sens)) if self.sensing else None
-            loop.announce_laws(st, self.sensing)
+            loop.announce_parts(st, self.sensing)
             if st is None:
                 self._calls = call_table(None, None, None, None, None, sens)
             else:

@@ -327,7 +327,7 @@ class QuadmracController:
 
     def _call_table(self) -> None:
         """The laws' call table (sim.step.call_table), for this process."""
-        loop.announce_laws(self.stack, False)
+        loop.announce_parts(self.stack, False)
         self._calls = step.call_table(self.stack.position, self.stack.attitude,
                                       self.position_law, self._att_or_none,
                                       np.zeros((1, L.REF_WIDTH)))

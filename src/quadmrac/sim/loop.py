@@ -320,21 +320,34 @@ def kernels(position=None, attitude=None, sensing: bool = True):
     return _KERNELS[None]
 
 
-def announce_laws(stack, sensing: bool) -> None:
-    """One line to stderr before each compile the call table of a flight of ``stack`` will
-    make (its laws' ticks, if ``stack`` is not None; the estimator if ``sensing``)."""
-    for spec in (() if stack is None else (stack.position, stack.attitude)):
-        if spec is not None and hasattr(spec.tick, "overloads"):
-            announce(spec.tick, f"the law '{spec.name}'", LAW_TIME)
-    if sensing:
-        announce(sense, "the state estimator (sensors and EKF)", SENSE_TIME)
+def announce_parts(stack, sensing: bool, kernel=None,
+                   kernel_name: str = "the flight loop (every stack's)") -> None:
+    """One line to stderr before the compiles a flight will make, naming each: ``kernel`` (the
+    loop), the laws of ``stack`` (None: none) and the estimator if ``sensing``, those not yet
+    compiled (nor announced) in this process or Numba's disk cache."""
+    todo = [] if kernel is None else [(kernel, kernel_name)]
+    todo += [(spec.tick, spec.name) for spec in (() if stack is None else stack.laws)
+             if hasattr(spec.tick, "overloads")]
+    todo += [(sense, "the state estimator (sensors and EKF)")] if sensing else []
+    todo = [(fn, name) for fn, name in dict(todo).items()
+            if id(fn) not in _ANNOUNCED and not is_compiled(fn)]
+    if not todo:
+        return
+    _ANNOUNCED.update(id(fn) for fn, _ in todo)
+    laws = [name for fn, name in todo if fn is not kernel and fn is not sense]
+    what = [name for fn, name in todo if fn is kernel]
+    what += [f"the law{'s' * (len(laws) > 1)} " + ", ".join(f"'{n}'" for n in laws)] * bool(laws)
+    what += [name for fn, name in todo if fn is sense]
+    seconds = (COMPILE_TIME if kernel in dict(todo) else SENSE_TIME if sensing and not laws
+               else LAW_TIME + " each")
+    print(f"quadmrac: compiling {', '.join(what[:-1]) + ' and ' * (len(what) > 1) + what[-1]}, "
+          f"first time only ({seconds})", file=sys.stderr, flush=True)
 
 
 def call_table(stack, pos_law, att_law, sens, ref, log_pos, log_att) -> np.ndarray:
     """The call table of a flight of ``stack`` (:func:`quadmrac.sim.step.call_table`: its
     laws' ticks and logs compiled, or loaded, for the loop's types; the estimator if the
-    flight's Sensing is on), with one line to stderr before a compile of the laws."""
-    announce_laws(stack, sens.icfg[I_ON] != 0)
+    flight's Sensing is on)."""
     return step.call_table(stack.position, stack.attitude, pos_law, att_law, ref,
                            sens if sens.icfg[I_ON] != 0 else None, log_pos, log_att)
 
@@ -350,19 +363,18 @@ def compile_shared(args, sens, sensing: bool) -> None:
     ``sensing``, the estimator (:func:`quadmrac.sensing.sense.sense`) for ``sens``'s type."""
     from numba import typeof, types
 
+    fly = kernels()[0]
+    announce_parts(None, sensing, fly)
     if sensing:
         vec = types.float64[::1]
-        announce(sense, "the state estimator (sensors and EKF)", SENSE_TIME)
         sense.compile((typeof(sens), types.int64, vec, vec))
-    fly = kernels()[0]
-    announce(fly, "the flight loop (every stack's)", LOOP_TIME)
     fly.compile(tuple(typeof(a) for a in args))
 
 
 def compile_laws(stack, pos_law, att_law, ref, log_pos, log_att) -> None:
     """Compile (or load) the tick and log functions of a stack's laws for the types the loop
     calls them with (:func:`quadmrac.sim.step.call_table`)."""
-    announce_laws(stack, False)
+    announce_parts(stack, False)
     step.call_table(stack.position, stack.attitude, pos_law, att_law, ref, None, log_pos,
                     log_att)
 

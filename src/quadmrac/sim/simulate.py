@@ -58,8 +58,8 @@ def _fly_args(prep: dict, calls) -> tuple:
 
 def _fly_one(prep: dict, sensing_loop: bool = False):
     fly = loop.kernels()[0]
+    loop.announce_parts(prep["stack"], _senses(prep), fly)
     calls = _calls(prep)
-    loop.announce(fly, "the flight loop (every stack's)", loop.LOOP_TIME)
     return fly(*_fly_args(prep, calls))
 
 
@@ -276,13 +276,13 @@ def simulate_batch(scenarios, controller, duration: float | None = None,
     out = np.zeros((len(preps), 3), dtype=np.int64)
     pl, al = first["pos_law"], first["att_law"]
     batch = loop.kernels()[1]
+    loop.announce_parts(stack, _senses(first), batch, "the parallel flight loop (every stack's)")
     # the call table for what the batch passes: vehicle 0's rows of the stacked copies (their
     # flags may differ from the first flight's own arrays: a read-only cfg is stacked writable)
     calls = loop.call_table(
         stack, Law(pl.id, pl.output, *(pos[f][0] for f in ("cfg", "icfg", "state", "work"))),
         Law(al.id, al.output, *(att[f][0] for f in ("cfg", "icfg", "state", "work"))),
         Sensing(*(a[0] for a in sens)), arr["ref"][0], arr["log_pos"][0], arr["log_att"][0])
-    loop.announce(batch, "the parallel flight loop (every stack's)", loop.LOOP_TIME)
     wall0 = time.perf_counter()
     batch(
         pl.id, pl.output, pos["cfg"], pos["icfg"], pos["state"], pos["work"],
