@@ -185,15 +185,11 @@ def is_compiled(key: tuple, numba_threads: int | None = None) -> bool:
     (stack, profile, sensing) compile: the loop (the single-flight one with one thread, else
     the batch loop), the stack's laws' ticks and logs, and the estimator if sensing."""
     from ..control.stacks import get_stack
-    from ..sensing.sense import sense
     from ..sim import loop
 
-    stack = get_stack(key[0], key[1])
-    fns = [loop.kernels()[0 if numba_threads == 1 else 1]] + ([sense] if key[2] else [])
-    for spec in (stack.position, stack.attitude):
-        if spec is not None:
-            fns += [f for f in (spec.tick, spec.log_into) if hasattr(f, "overloads")]
-    return all(loop.is_compiled(f) for f in fns)
+    kernel = loop.kernels()[0 if numba_threads == 1 else 1]
+    return all(loop.is_compiled(f)
+               for f in loop.flight_parts(get_stack(key[0], key[1]), key[2], kernel))
 
 
 def compile_order(keys) -> list:

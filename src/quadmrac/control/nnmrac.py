@@ -378,8 +378,9 @@ def position_tick_tuned(law, x, ref, out):
         for j in range(12):
             xin[j] = min(max(0.0, x_min[j]), x_max[j])
         ffnn_forward_one(W1, b1, W2, b2, x_min, x_max, y_min, y_max, xin, err)
-        for j in range(n_in):  # kept for the online step at rest (work after uv, rr)
-            w[n_in + 2 * n_out + 6 + j] = xin[j]
+        if mode == MODE_ONLINE:  # kept for the online step at rest (work after uv, rr)
+            for j in range(n_in):
+                w[n_in + 2 * n_out + 6 + j] = xin[j]
     for i in range(3):
         xin[4 * i] = rr[i] - x[i]
         xin[4 * i + 1] = x[3 + i]

@@ -323,8 +323,7 @@ def kernels(position=None, attitude=None, sensing: bool = False):
     ``sensing``: whether the vehicles have the sensors and estimator of sensing/ (False:
     compiled without them, and must not be given a Sensing that is on)."""
     if sensing not in _KERNELS:
-        name, cache = loop.cache_name("_gym", None, None, {"sensing": _vehicle_sensing}
-                                      if sensing else {})
+        name, cache = loop.cache_name("_gym_sensing" if sensing else "_gym", None, None, {})
         adv = njit(cache=cache)(loop._rebind(_advance_py, "_advance" + name))
         # a kernel without sensors takes a placeholder array for ``sens`` and gives _advance
         # and the command None: a NamedTuple argument costs about 2.5 us of Numba's typing per

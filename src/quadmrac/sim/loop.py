@@ -320,28 +320,36 @@ def kernels(position=None, attitude=None, sensing: bool = True):
     return _KERNELS[None]
 
 
+def flight_parts(stack, sensing: bool, kernel=None) -> list:
+    """The compiled functions a flight of ``stack`` (None: no law) calls, besides what
+    ``kernel`` (the loop, if given) holds: the kernel, each law's tick and log, and the
+    estimator if ``sensing``."""
+    fns = [] if kernel is None else [kernel]
+    for spec in (() if stack is None else stack.laws):
+        fns += [f for f in (spec.tick, spec.log_into) if hasattr(f, "overloads")]
+    return fns + ([sense] if sensing else [])
+
+
 def announce_parts(stack, sensing: bool, kernel=None,
                    kernel_name: str = "the flight loop (every stack's)") -> None:
-    """One line to stderr before the compiles a flight will make, naming each: ``kernel`` (the
-    loop), the laws of ``stack`` (None: none) and the estimator if ``sensing``, those not yet
-    compiled (nor announced) in this process or Numba's disk cache."""
-    todo = [] if kernel is None else [(kernel, kernel_name)]
-    todo += [(spec.tick, spec.name) for spec in (() if stack is None else stack.laws)
-             if hasattr(spec.tick, "overloads")]
-    todo += [(sense, "the state estimator (sensors and EKF)")] if sensing else []
-    todo = [(fn, name) for fn, name in dict(todo).items()
-            if id(fn) not in _ANNOUNCED and not is_compiled(fn)]
+    """One line to stderr before the compiles a flight will make (:func:`flight_parts` not yet
+    compiled, nor announced, in this process or Numba's disk cache), naming the kernel, the
+    laws (by their ticks) and the estimator."""
+    todo = [f for f in flight_parts(stack, sensing, kernel)
+            if id(f) not in _ANNOUNCED and not is_compiled(f)]
     if not todo:
         return
-    _ANNOUNCED.update(id(fn) for fn, _ in todo)
-    laws = [name for fn, name in todo if fn is not kernel and fn is not sense]
-    what = [name for fn, name in todo if fn is kernel]
-    what += [f"the law{'s' * (len(laws) > 1)} " + ", ".join(f"'{n}'" for n in laws)] * bool(laws)
-    what += [name for fn, name in todo if fn is sense]
-    seconds = (COMPILE_TIME if kernel in dict(todo) else SENSE_TIME if sensing and not laws
-               else LAW_TIME + " each")
-    print(f"quadmrac: compiling {', '.join(what[:-1]) + ' and ' * (len(what) > 1) + what[-1]}, "
-          f"first time only ({seconds})", file=sys.stderr, flush=True)
+    _ANNOUNCED.update(id(f) for f in todo)
+    laws = [s.name for s in (() if stack is None else stack.laws) if s.tick in todo]
+    what = [kernel_name] if kernel in todo else []
+    if laws:
+        what.append(("the laws " if len(laws) > 1 else "the law ")
+                    + ", ".join(f"'{n}'" for n in laws))
+    if sense in todo:
+        what.append("the state estimator (sensors and EKF)")
+    if what:  # (not if only a log is left to compile: it is quick)
+        seconds = COMPILE_TIME if kernel in todo else LAW_TIME + " each" if laws else SENSE_TIME
+        _say(what[0] if len(what) == 1 else ", ".join(what[:-1]) + " and " + what[-1], seconds)
 
 
 def call_table(stack, pos_law, att_law, sens, ref, log_pos, log_att) -> np.ndarray:
@@ -403,5 +411,9 @@ def announce(dispatcher, what: str, seconds: str = COMPILE_TIME) -> None:
     if id(dispatcher) in _ANNOUNCED or is_compiled(dispatcher):
         return
     _ANNOUNCED.add(id(dispatcher))
+    _say(what, seconds)
+
+
+def _say(what: str, seconds: str) -> None:
     print(f"quadmrac: compiling {what}, first time only ({seconds})", file=sys.stderr,
           flush=True)

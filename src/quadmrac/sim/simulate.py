@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ..control.law import Law, LawSpec
-from ..control.stacks import Stack, get_stack
+from ..control.stacks import get_stack
 from ..sensing.sensors import I_ON, Sensing
 from . import loop
 from . import prepare as P
@@ -29,10 +29,6 @@ _networks, _period, _robust, _world, _prepare = (P.networks, P.period, P.robust_
                                                  P.prepare)
 _check_size, _flight_bytes, _duration = P._check_size, P._flight_bytes, P._duration
 FlightTooLargeError, scenario_arg = P.FlightTooLargeError, P.scenario_arg
-
-
-def _label(stack: Stack) -> str:
-    return f"'{stack.name}'" + (f" ({stack.profile})" if stack.profile else "")
 
 
 def _senses(prep: dict) -> bool:
@@ -56,7 +52,7 @@ def _fly_args(prep: dict, calls) -> tuple:
             *[a[n] for n in loop.LOGS], calls)
 
 
-def _fly_one(prep: dict, sensing_loop: bool = False):
+def _fly_one(prep: dict):
     fly = loop.kernels()[0]
     loop.announce_parts(prep["stack"], _senses(prep), fly)
     calls = _calls(prep)
@@ -169,7 +165,7 @@ def simulate_each(scenarios, controller, duration: float | None = None, weights=
     for k, sc in enumerate(scenarios):
         prep = _prepare(scenario_arg(sc, f"scenarios[{k}]"), stack, duration, weights)
         wall0 = time.perf_counter()
-        n_filled, status, k_end = _fly_one(prep, sensing_loop)
+        n_filled, status, k_end = _fly_one(prep)
         logs.append(_finish(prep, prep["arrays"], n_filled, status, k_end,
                             time.perf_counter() - wall0))
     return logs

@@ -145,7 +145,7 @@ def route(kind, position, cmd, u, w):
 
 
 # the rows of a runner's call table (sim/calls.py): the functions the command and the flight
-# loop call by address (a row of zeros: nothing to call)
+# loop call by address (a row of zeros: no log, or no estimator; a due tick's must be there)
 CALL_POSITION_TICK, CALL_ATTITUDE_TICK, CALL_SENSE, CALL_POSITION_LOG, CALL_ATTITUDE_LOG = range(5)
 N_CALLS = 5
 
@@ -193,20 +193,8 @@ def _noop_tick(law, x, ref, out):
 
 
 @njit(cache=True)
-def _noop_sense(s, k, x, xhat):  # a runner without the sensors of sensing/: never called
-    pass
-
-
-@njit(cache=True)
 def _noop_log(law, row):
     pass
-
-
-def _compiled(fn):
-    """``fn`` if it is a compiled function that does something, else None (nothing to call)."""
-    if fn is None or fn is _noop_tick or fn is _noop_sense or fn is _noop_log:
-        return None
-    return fn
 
 
 def call_table(position, attitude, pos_law, att_law, ref, sens=None, log_pos=None,
@@ -255,14 +243,13 @@ def _rows(position, attitude, pos_law, att_law, ref, sens, log_pos, log_att) -> 
         return typeof(a).copy(ndim=a.ndim - 1)
 
     rows = [None] * N_CALLS
-    for i, spec, law in ((CALL_POSITION_TICK, position, pos_law),
-                         (CALL_ATTITUDE_TICK, attitude, att_law)):
-        if spec is not None and _compiled(spec.tick) is not None:
-            arg = row(ref) if i == CALL_POSITION_TICK else vec  # what the law gets as ref
-            rows[i] = (spec.tick, (typeof(law), vec, arg, vec))
+    if position is not None:  # (the position law gets a row of ref, the attitude law pcmd)
+        rows[CALL_POSITION_TICK] = (position.tick, (typeof(pos_law), vec, row(ref), vec))
+    if attitude is not None:
+        rows[CALL_ATTITUDE_TICK] = (attitude.tick, (typeof(att_law), vec, vec, vec))
     for i, spec, law, log in ((CALL_POSITION_LOG, position, pos_law, log_pos),
                               (CALL_ATTITUDE_LOG, attitude, att_law, log_att)):
-        if spec is not None and log is not None and _compiled(spec.log_into) is not None:
+        if spec is not None and spec.log_into is not None and log is not None:
             rows[i] = (spec.log_into, (typeof(law), row(log)))
     if sens is not None:
         rows[CALL_SENSE] = (sense, (typeof(sens), types.int64, vec, vec))
