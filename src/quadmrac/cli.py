@@ -14,7 +14,7 @@ import sys
 
 import click
 
-from . import __version__
+from . import __version__, interrupts
 from .profiles import DEFAULT_PROFILE, PROFILES
 
 
@@ -194,8 +194,10 @@ _SIGNAL = {"last": signal.SIGINT}  # the signal that interrupted the command
 
 def _interrupt(signum, frame) -> None:
     """SIGTERM (and SIGINT) as Ctrl-C: a KeyboardInterrupt, so that every ``finally`` and
-    ``except BaseException`` runs (staging folders removed, worker processes ended)."""
+    ``except BaseException`` runs (staging folders removed, worker processes ended); recorded
+    too (:mod:`quadmrac.interrupts`), for a raise Python ignores (in a GC callback)."""
     _SIGNAL["last"] = signum
+    interrupts.record(signum)
     raise KeyboardInterrupt
 
 
@@ -229,6 +231,7 @@ def main(argv=None) -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
             handlers[sig] = signal.signal(sig, _interrupt)
     _SIGNAL["last"] = signal.SIGINT
+    interrupts.clear()
     try:
         _run(argv)
     finally:
@@ -239,6 +242,7 @@ def main(argv=None) -> None:
 def _run(argv) -> None:
     try:
         cli.main(args=argv, prog_name="quadmrac", standalone_mode=False)
+        interrupts.check()  # an interrupt whose KeyboardInterrupt Python ignored
     except KeyboardInterrupt:
         _interrupted()
     except click.exceptions.Abort as exc:

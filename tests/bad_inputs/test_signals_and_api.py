@@ -76,7 +76,8 @@ def test_sigterm_during_fly_removes_the_staging_folder(tmp_path, sig, code):
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == code, err
-    lines = err.strip().splitlines()
+    lines = [ln for ln in err.strip().splitlines()
+             if ln and not ln.startswith("quadmrac: compiling")]  # a cold cache announces
     assert lines == [f"quadmrac: interrupted by {sig.name}"], err
     assert os.listdir(tmp_path) == []  # no staging folder, no half-made output
 
@@ -112,6 +113,45 @@ def test_interrupt_exit_codes():
     assert cli.interrupt_exit_code() == 143
     cli._SIGNAL["last"] = signal.SIGINT
     assert cli.interrupt_exit_code() == 130
+
+
+def test_an_interrupt_whose_raise_python_ignored_still_ends_the_run(monkeypatch, capsys):
+    """A handler's KeyboardInterrupt raised inside a GC callback is printed as "Exception
+    ignored" and lost (Ctrl-C during distributed's GC callback: the bench then ran to its end).
+    The handler records it: the engine ends at the next batch, the command exits 143."""
+    from quadmrac import cli, interrupts
+    from quadmrac.campaign import engine
+
+    with pytest.raises(SystemExit) as ended:  # the command's handler, its raise lost
+        def lost(*a, **k):
+            try:
+                cli._interrupt(signal.SIGTERM, None)
+            except KeyboardInterrupt:
+                pass  # what Python does with it in a GC callback
+
+        monkeypatch.setattr("quadmrac.info.info_command", lost)
+        cli.main(["info"])
+    assert ended.value.code == 143
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "quadmrac: interrupted by SIGTERM"
+
+    interrupts.clear()
+    written = []
+
+    def write(rows):
+        written.append(rows)
+        if len(written) == 2:
+            interrupts.record(signal.SIGINT)  # (its raise lost)
+
+    def fly(i, threads, sensing):
+        return [{"i": i}]
+
+    tasks = [(f"t{i}", fly, (i,), ("lqr", "tuned", None)) for i in range(5)]
+    with pytest.raises(KeyboardInterrupt):
+        engine.fly_tasks(lambda n, t: tasks, write, workers=1, progress=False)
+    assert [r[0]["i"] for r in written] == [0, 1]  # no batch after the interrupt
+    interrupts.clear()
+    engine.fly_tasks(lambda n, t: tasks, written.append, workers=1, progress=False)
+    assert len(written) == 7  # cleared: a new run flies all
 
 
 # ----- the issue's examples: the API names what is wrong ----------------------------------------

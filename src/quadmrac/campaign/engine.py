@@ -33,6 +33,8 @@ import time
 import uuid
 from pathlib import Path
 
+from .. import interrupts as _pending
+
 DEFAULT_BATCH = 32
 LOCK = ".lock"
 
@@ -229,7 +231,10 @@ def interrupts():
         yield
         return
 
+    _pending.clear()  # (one a run before this one was interrupted by is not this one's)
+
     def term(signum, frame):
+        _pending.record(signum)  # (a raise in a GC callback is ignored: fly_tasks checks)
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, term)
@@ -356,6 +361,7 @@ def fly_tasks(make_tasks, write, *, workers=None, scheduler=None, client=None,
 
         def written(rows) -> None:
             nonlocal last
+            _pending.check()  # an interrupt whose KeyboardInterrupt Python ignored
             write(rows)
             if marks["first_s"] is None:
                 marks["first_s"] = time.perf_counter() - t0
