@@ -22,7 +22,8 @@ PACKAGE = SRC / "quadmrac"
 # subpackage) or a top-level module. A room listed here need not exist yet (``sensing``).
 LEVELS = (
     ("quadmrac", "quadmrac.io", "quadmrac.ticks", "quadmrac.profiles", "quadmrac.robust_settings",
-     "quadmrac.budget", "quadmrac.sensor_settings", "quadmrac.numba_cache"),  # the base
+     "quadmrac.budget", "quadmrac.sensor_settings", "quadmrac.numba_cache",
+     "quadmrac.interrupts"),  # the base
     ("quadmrac.model",),       # the vehicle: parameters, plant, quaternions
     ("quadmrac.world",),       # what it flies in: scenarios, paths, disturbances, environment
     ("quadmrac.sensing",),     # what it measures (estimators)
